@@ -202,6 +202,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 "grid            {} cells, {:.1} pressure iterations per step",
                 report.cells, report.mean_pressure_iterations
             );
+        } else if report.mean_pressure_iterations > 0.0 {
+            println!(
+                "pressure solves {:.1} iterations per step (both DFSPH solves)",
+                report.mean_pressure_iterations
+            );
         }
         println!(
             "throughput      {:.2} M particle-steps/s",

@@ -20,10 +20,10 @@
 //! velocity, and they push with the particle's own κᵢ. Only compression is
 //! corrected (eᵢ ≥ 0), so free surfaces are not pulled together.
 
-use super::{MIN_CHUNK, SphSolver, summation_density};
+use super::pairs::{gather_dot, gather_scale};
+use super::{MIN_CHUNK, SphSolver};
 use crate::error::SimError;
 use crate::kernels::{CubicSpline, Kernel, KernelKind, Spiky, WendlandC2};
-use crate::lanes::{Lanes, Pack, for_each_chunk, lane, rsqrt, symmetric_pass, total};
 use glam::Vec2;
 use rayon::prelude::*;
 
@@ -57,25 +57,30 @@ pub(super) struct SolveStats {
 /// Which error a solve drives to zero.
 #[derive(Clone, Copy, PartialEq)]
 enum Target {
-    /// ρ* − ρ₀ (constant density).
-    Density,
+    /// ρ* − ρ₀ (constant density), with the weight of the current error ρ − ρ₀
+    /// in it (1 for a full step, see `try_step_dfsph`).
+    Density(f32),
     /// Dρ/Dt (divergence-free).
     Divergence,
 }
 
-/// ∇ᵢWᵢⱼ = W'(r)/r·(xᵢ − xⱼ) for a chunk of neighbours in `o`, zero on lanes
-/// that are not real neighbours (out of range, r ≥ h, or r ≈ 0).
-#[inline(always)]
-fn grad<K: Kernel>(k: &K, xi: Vec2, o: &Lanes, base: usize, valid: Pack) -> (Pack, Pack, Pack) {
-    let h2 = k.support() * k.support();
-    let dx = Pack::splat(xi.x) - lane(&o.x, base);
-    let dy = Pack::splat(xi.y) - lane(&o.y, base);
-    let r2 = dx * dx + dy * dy;
-    let ok = valid & r2.simd_lt(Pack::splat(h2)) & Pack::splat(1e-12 * h2).simd_lt(r2);
-    // Masked-out lanes (r ≈ 0) may be non-finite; `select` drops them.
-    let inv_r = rsqrt(r2);
-    let g = ok.select(k.dw_pack(r2 * inv_r) * inv_r, Pack::ZERO);
-    (g * dx, g * dy, ok)
+/// κᵢ/ρᵢ of the previous step's solves, summed over their iterations, per
+/// particle (sorted with the particles), in the units that do not depend on Δt:
+/// as is for the density solve (its error, from forces over the step, is
+/// O(Δt²), so κ ∝ e/Δt² is not), times Δt for the divergence solve (its error
+/// e = Δt·Dρ/Dt is O(Δt), so κ is O(1/Δt)).
+#[derive(Debug, Clone, Default)]
+pub(super) struct WarmStart {
+    pub density: Vec<f32>,
+    pub divergence: Vec<f32>,
+}
+
+impl WarmStart {
+    /// Forgets the previous step (particles added, removed or rolled back).
+    pub fn clear(&mut self) {
+        self.density.clear();
+        self.divergence.clear();
+    }
 }
 
 impl SphSolver {
@@ -83,364 +88,190 @@ impl SphSolver {
     pub(super) fn try_step_dfsph(&mut self, dt_limit: f64) -> Result<(), SimError> {
         self.counters.begin_step();
         let h = self.params.support_radius();
-        with_kernel!(self.params.kernel, h, |k| {
-            if !self.dfsph_ready {
-                self.neighbourhood(&k);
-            }
-            let dt = self.choose_dt(dt_limit);
-            self.dt = dt;
-            self.external_forces(dt);
-            // Viscosity (Morris 1997, Monaghan 1992 Π) through the WCSPH force pass
-            // with its pressure terms zeroed (the lanes hold the solves' κ/ρ).
-            self.lanes.p_over_rho2.iter_mut().for_each(|p| *p = 0.0);
-            self.boundary
-                .lanes
-                .p_over_rho2
-                .iter_mut()
-                .for_each(|p| *p = 0.0);
-            self.accelerations(&k, 1, 0.0);
-            let (v, a) = (&mut self.v, &self.accel);
-            self.counters.time(1, || {
-                v.par_iter_mut()
-                    .zip(a.par_iter())
-                    .with_min_len(MIN_CHUNK)
-                    .for_each(|(v, &a)| *v += a * dt);
-            });
-            self.load_velocities();
-            self.xsph(&k);
-            self.stats.density_iterations = self.solve(&k, dt, Target::Density, 2);
-            self.store_velocities();
-            let (x, v) = (&mut self.x, &self.v);
-            self.counters.time(3, || {
-                x.par_iter_mut()
-                    .zip(v.par_iter())
-                    .with_min_len(MIN_CHUNK)
-                    .for_each(|(x, &v)| *x += v * dt);
-            });
-            self.walls_and_checks(4)?;
-            self.neighbourhood(&k);
-            self.stats.divergence_iterations = self.solve(&k, dt, Target::Divergence, 7);
-            self.store_velocities();
-            self.max_speed = self.v.iter().map(|v| v.length()).fold(0.0, f32::max);
-            Ok::<(), SimError>(())
-        })?;
-        self.time += self.dt as f64;
+        if !self.dfsph_ready {
+            with_kernel!(self.params.kernel, h, |k| self.neighbourhood(&k));
+        }
+        let (dt, advance) = self.choose_dt(dt_limit);
+        self.dt = dt;
+        // A step shortened to land on a requested time (down to a rounding
+        // sliver) corrects the density error left by earlier steps over the
+        // free step τ, not over itself: ρ* − ρ₀ taken as (ρ − ρ₀)·Δt/τ + Δt·Dρ/Dt.
+        // Correcting it all within the sliver needs velocities ∝ 1/Δt (6e3 m/s
+        // in a tank at rest after a 2e-9 s step, before this).
+        let tau = self.free_dt().max(dt);
+        self.external_forces(dt);
+        self.non_pressure(dt);
+        self.stats.density_iterations = self.solve(dt, Target::Density(dt / tau), 2);
+        let (x, v) = (&mut self.x, &self.v);
+        self.counters.time(3, || {
+            x.par_iter_mut()
+                .zip(v.par_iter())
+                .with_min_len(MIN_CHUNK)
+                .for_each(|(x, &v)| *x += v * dt);
+        });
+        self.walls_and_checks(4)?;
+        with_kernel!(self.params.kernel, h, |k| self.neighbourhood(&k));
+        self.stats.divergence_iterations = self.solve(dt, Target::Divergence, 7);
+        self.max_speed = self.v.iter().map(|v| v.length()).fold(0.0, f32::max);
+        self.time += advance;
         self.step += 1;
         Ok(())
     }
 
-    /// Sorts by cell at the current positions, then density and the factor α
-    /// (Bender & Koschier 2017, eq. 11); resets the lanes' pressure terms.
+    /// Sorts by cell at the current positions, then the neighbour lists with
+    /// their kernel values, density and the factor α (Bender & Koschier 2017,
+    /// eq. 11) in one pass ([`super::pairs::PairLists::build`]).
     fn neighbourhood<K: Kernel>(&mut self, k: &K) {
         self.x_pred.clone_from(&self.x);
         self.sort_by_cell(5);
         let n = self.x.len();
         let s = &mut *self;
         s.counters.time(6, || {
-            let pairs = summation_density(
+            s.lists.build(
                 k,
                 &s.grid,
-                &s.bands,
                 &s.boundary,
-                None,
                 &s.lanes,
                 &mut s.density,
+                &mut s.alpha,
             );
-            s.fluid_pairs = pairs.fluid;
-            s.pairs = 2 * pairs.fluid + n as u64 + pairs.wall;
-            let fl = &s.lanes;
-            let at = |i: usize| Vec2::new(fl.x[i], fl.y[i]);
-            let (gx, gy, sq) = (&mut s.scratch_a, &mut s.scratch_b, &mut s.scratch_c);
-            for a in [&mut *gx, &mut *gy, &mut *sq] {
-                a.clear();
-                a.resize(n, 0.0);
-            }
-            let bands = &s.bands;
-            symmetric_pass(
-                &s.grid,
-                bands,
-                fl,
-                [&mut gx[..], &mut gy[..], &mut sq[..]],
-                |i, base, valid| {
-                    let (wx, wy, ok) = grad(k, at(i), fl, base, valid);
-                    let (mj, mi) = (lane(&fl.m, base), Pack::splat(fl.m[i]));
-                    let w2 = wx * wx + wy * wy;
-                    (
-                        [mj * wx, mj * wy, mj * mj * w2],
-                        [-(mi * wx), -(mi * wy), mi * mi * w2],
-                        ok,
-                    )
-                },
-            );
-            let bnd = &s.boundary;
-            let (gx, gy, sq) = (&*gx, &*gy, &*sq);
-            s.alpha.clear();
-            s.alpha.par_extend(
-                s.density
-                    .par_iter()
-                    .enumerate()
-                    .with_min_len(MIN_CHUNK)
-                    .map(|(i, &rho)| {
-                        let (mut bx, mut by) = (Pack::ZERO, Pack::ZERO);
-                        for r in bnd.ranges_near(Vec2::new(fl.x[i], fl.y[i])) {
-                            for_each_chunk(r, |base, valid| {
-                                let (wx, wy, _) = grad(k, at(i), &bnd.lanes, base, valid);
-                                let mb = lane(&bnd.lanes.m, base);
-                                bx += mb * wx;
-                                by += mb * wy;
-                            });
-                        }
-                        let (x, y) = (gx[i] + total(bx), gy[i] + total(by));
-                        let d = x * x + y * y + sq[i];
-                        // A lone particle has no gradient: nothing to correct.
-                        if d > 1e-12 * rho * rho { rho / d } else { 0.0 }
-                    }),
-            );
+            s.fluid_pairs = s.lists.fluid_pairs / 2;
+            s.pairs = s.lists.fluid_pairs + n as u64 + s.lists.wall_pairs;
             s.lanes.inv_rho[..n]
                 .par_iter_mut()
                 .zip(s.density.par_iter())
+                .with_min_len(MIN_CHUNK)
                 .for_each(|(ir, &rho)| *ir = 1.0 / rho);
-            let inv_rho0 = 1.0 / s.params.rest_density;
-            s.boundary
-                .lanes
-                .inv_rho
-                .iter_mut()
-                .for_each(|p| *p = inv_rho0);
         });
         self.dfsph_ready = true;
     }
 
+    /// Non-pressure accelerations, explicit on the velocities after gravity:
+    /// laminar viscosity (Morris et al. 1997, eq. 8),
+    /// aᵢ = ν Σⱼ mⱼ (1/ρᵢ + 1/ρⱼ) (xᵢⱼ·∇Wᵢⱼ)/(r² + η²) vᵢⱼ, walls at rest with ρ₀,
+    /// and XSPH smoothing (Monaghan 1989; 1992, eq. 4.3),
+    /// Δvᵢ = ε Σⱼ (mⱼ/ρ̄ᵢⱼ)(vⱼ − vᵢ)Wᵢⱼ with ε = `artificial_viscosity`: the
+    /// artificial viscosity of DFSPH, where Monaghan's Π (scaled by a sound speed)
+    /// would be unstable at incompressible time steps. 1/ρ̄ᵢⱼ is taken as
+    /// ½(1/ρᵢ + 1/ρⱼ), as in the WCSPH force pass. Walls smooth towards their zero
+    /// velocity: a numerical wall friction, the counterpart of Π against walls in WCSPH.
+    fn non_pressure(&mut self, dt: f32) {
+        let (nu, eps) = (self.params.viscosity, self.params.artificial_viscosity);
+        let inv_rho0 = 1.0 / self.params.rest_density;
+        let n = self.x.len();
+        let s = &mut *self;
+        let out = &mut s.scratch_vv;
+        out.resize(n, (Vec2::ZERO, Vec2::ZERO));
+        s.counters.time(1, || {
+            let (v, inv_rho) = (&s.v, &s.lanes.inv_rho);
+            s.lists.map(out, |i, p, ws| {
+                let (vi, iri) = (v[i], inv_rho[i]);
+                let (mut visc, mut smooth) = (ws.f * (iri + inv_rho0) * vi, Vec2::ZERO);
+                for ((&j, &f), &w) in p.j.iter().zip(p.f).zip(p.w) {
+                    let (dv, irs) = (vi - v[j as usize], iri + inv_rho[j as usize]);
+                    visc += dv * (f * irs);
+                    smooth -= dv * (w * irs);
+                }
+                let wall = (0.5 * eps * ws.w * (iri + inv_rho0)).min(1.0);
+                let a = nu * visc;
+                (vi + a * dt + 0.5 * eps * smooth - wall * vi, a)
+            });
+            s.v.par_iter_mut()
+                .zip(s.accel.par_iter_mut())
+                .zip(out.par_iter())
+                .with_min_len(MIN_CHUNK)
+                .for_each(|((v, a), o)| (*v, *a) = *o);
+        });
+    }
+
     /// The shared iteration of both solves (Bender & Koschier 2017, Algorithms 2
-    /// and 3); returns the number of iterations. Velocities live in the lanes.
-    fn solve<K: Kernel>(&mut self, k: &K, dt: f32, target: Target, phase: usize) -> u32 {
+    /// and 3) on the step's neighbour lists; returns the number of iterations.
+    ///
+    /// Warm start (Bender & Koschier 2017 warm-start both solves with the last
+    /// step's κ): the first iteration's error picks the compressed particles,
+    /// which first get half the previous step's κ (as SPlisHSPlasH's DFSPH does;
+    /// see [`WarmStart`] for its Δt scaling), then the iterations correct the rest.
+    fn solve(&mut self, dt: f32, target: Target, phase: usize) -> u32 {
         let n = self.x.len();
         let p = &self.params;
         let rho0 = p.rest_density;
         let (tol, max_iter) = match target {
-            Target::Density => (p.density_tolerance, p.max_iterations),
+            Target::Density(_) => (p.density_tolerance, p.max_iterations),
             Target::Divergence => (p.divergence_tolerance, p.max_iterations),
+        };
+        // κ·scale is independent of Δt (see `WarmStart`).
+        let scale = match target {
+            Target::Density(_) => 1.0,
+            Target::Divergence => dt,
         };
         let s = &mut *self;
         // p = κρ summed over both solves' iterations: together they hold the fluid up.
-        if target == Target::Density {
+        if matches!(target, Target::Density(_)) {
             s.pressure.clear();
             s.pressure.resize(n, 0.0);
         }
-        let bands = &s.bands;
-        let dtv = Pack::splat(dt);
-        s.counters.time(phase, || {
-            for iter in 0..max_iter {
-                let fl = &s.lanes;
-                let at = |i: usize| Vec2::new(fl.x[i], fl.y[i]);
-                // Dρᵢ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ + Σ_b m_b vᵢ·∇W_ib (symmetric in i, j).
-                let rate = &mut s.scratch_a;
-                rate.clear();
-                rate.resize(n, 0.0);
-                symmetric_pass(&s.grid, bands, fl, [&mut rate[..]], |i, base, valid| {
-                    let (wx, wy, _) = grad(k, at(i), fl, base, valid);
-                    let vx = Pack::splat(fl.vx[i]) - lane(&fl.vx, base);
-                    let vy = Pack::splat(fl.vy[i]) - lane(&fl.vy, base);
-                    let d = vx * wx + vy * wy;
-                    ([lane(&fl.m, base) * d], [Pack::splat(fl.m[i]) * d], valid)
+        let warm = match target {
+            Target::Density(_) => &mut s.warm.density,
+            Target::Divergence => &mut s.warm.divergence,
+        };
+        let has_warm = warm.len() == n;
+        let (kappa, applied) = (&mut s.scratch_a, &mut s.scratch_b);
+        kappa.resize(n, 0.0);
+        applied.clear();
+        applied.resize(n, 0.0);
+        let iterations = s.counters.time(phase, || {
+            let mut iter = 0;
+            let mut warm_pending = has_warm;
+            loop {
+                // Dρᵢ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ + Σ_b m_b vᵢ·∇W_ib, then κᵢ/ρᵢ from eᵢ ≥ 0.
+                let (v, alpha, density) = (&s.v, &s.alpha, &s.density);
+                let total_error = s.lists.map_sum(kappa, |i, p, ws| {
+                    let rate = ws.grad_total.dot(v[i]) - gather_dot(&p, v);
+                    let e = match target {
+                        Target::Density(w) => ((density[i] - rho0) * w + dt * rate).max(0.0),
+                        Target::Divergence => (rate * dt).max(0.0),
+                    };
+                    // κ = e·α/Δt² for both: the divergence error e is Dρ/Dt·Δt.
+                    let kr = RELAXATION * e * alpha[i] / (dt * dt * density[i]);
+                    (kr, e as f64)
                 });
-                let rate = &*rate;
-                let bnd = &s.boundary;
-                let (alpha, density) = (&s.alpha, &s.density);
-                // κᵢ/ρᵢ from the error eᵢ ≥ 0, written into the lanes for the update.
-                let kappa = &mut s.scratch_b;
-                kappa.clear();
-                let total_error: f64 = {
-                    kappa.resize(n, 0.0);
-                    kappa
-                        .par_iter_mut()
-                        .enumerate()
-                        .with_min_len(MIN_CHUNK)
-                        .map(|(i, kr)| {
-                            let (mut w, vi) = (Pack::ZERO, (fl.vx[i], fl.vy[i]));
-                            for r in bnd.ranges_near(Vec2::new(fl.x[i], fl.y[i])) {
-                                for_each_chunk(r, |base, valid| {
-                                    let (wx, wy, _) = grad(k, at(i), &bnd.lanes, base, valid);
-                                    let d = Pack::splat(vi.0) * wx + Pack::splat(vi.1) * wy;
-                                    w += lane(&bnd.lanes.m, base) * d;
-                                });
-                            }
-                            let rate = rate[i] + total(w);
-                            let e = match target {
-                                Target::Density => (density[i] + dt * rate - rho0).max(0.0),
-                                Target::Divergence => (rate * dt).max(0.0),
-                            };
-                            // κ = e·α/Δt² for both: the divergence error e is Dρ/Dt·Δt.
-                            *kr = RELAXATION * e * alpha[i] / (dt * dt * density[i]);
-                            e as f64
-                        })
-                        .sum()
-                };
                 let error = (total_error / n.max(1) as f64 / rho0 as f64) as f32;
                 // At least two iterations (Bender & Koschier 2017, Algorithm 2).
-                if error <= tol && (iter >= 2 || target == Target::Divergence) {
+                let done = error <= tol && (iter >= 2 || target == Target::Divergence);
+                if done || iter >= max_iter {
                     return iter;
                 }
-                {
-                    s.pressure
+                if std::mem::take(&mut warm_pending) {
+                    kappa
                         .par_iter_mut()
-                        .zip(kappa.par_iter())
-                        .zip(density.par_iter())
-                        .for_each(|((p, &kr), &rho)| *p += kr * rho * rho);
+                        .zip(warm.par_iter())
+                        .with_min_len(MIN_CHUNK)
+                        .for_each(|(k, &w)| *k = if *k > 0.0 { 0.5 * w / scale } else { 0.0 });
+                } else {
+                    iter += 1;
                 }
-                s.lanes.p_over_rho2[..n].copy_from_slice(kappa);
-                let fl = &s.lanes;
-                let at = |i: usize| Vec2::new(fl.x[i], fl.y[i]);
-                // vᵢ −= Δt Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ)∇Wᵢⱼ (antisymmetric), walls with κᵢ/ρᵢ.
-                let (dvx, dvy) = (&mut s.accel_x, &mut s.accel_y);
-                for a in [&mut *dvx, &mut *dvy] {
-                    a.clear();
-                    a.resize(n, 0.0);
-                }
-                symmetric_pass(
-                    &s.grid,
-                    bands,
-                    fl,
-                    [&mut dvx[..], &mut dvy[..]],
-                    |i, base, valid| {
-                        let (wx, wy, _) = grad(k, at(i), fl, base, valid);
-                        let kk = Pack::splat(fl.p_over_rho2[i]) + lane(&fl.p_over_rho2, base);
-                        let (px, py) = (kk * wx * dtv, kk * wy * dtv);
-                        let (mj, mi) = (lane(&fl.m, base), Pack::splat(fl.m[i]));
-                        ([-(mj * px), -(mj * py)], [mi * px, mi * py], valid)
-                    },
-                );
-                let (dvx, dvy) = (&*dvx, &*dvy);
-                let Lanes {
-                    x,
-                    y,
-                    vx,
-                    vy,
-                    p_over_rho2,
-                    ..
-                } = &mut s.lanes;
-                vx[..n]
+                s.pressure
                     .par_iter_mut()
-                    .zip(vy[..n].par_iter_mut())
-                    .enumerate()
+                    .zip(applied.par_iter_mut())
+                    .zip(kappa.par_iter().zip(density.par_iter()))
                     .with_min_len(MIN_CHUNK)
-                    .for_each(|(i, (vxi, vyi))| {
-                        let (mut bx, mut by) = (Pack::ZERO, Pack::ZERO);
-                        let ki = Pack::splat(p_over_rho2[i] * dt);
-                        let xi = Vec2::new(x[i], y[i]);
-                        for r in bnd.ranges_near(xi) {
-                            for_each_chunk(r, |base, valid| {
-                                let (wx, wy, _) = grad(k, xi, &bnd.lanes, base, valid);
-                                let mb = lane(&bnd.lanes.m, base) * ki;
-                                bx += mb * wx;
-                                by += mb * wy;
-                            });
-                        }
-                        *vxi += dvx[i] - total(bx);
-                        *vyi += dvy[i] - total(by);
+                    .for_each(|((p, a), (&kr, &rho))| {
+                        *p += kr * rho * rho;
+                        *a += kr;
                     });
-            }
-            max_iter
-        })
-    }
-
-    /// XSPH velocity smoothing (Monaghan 1989; 1992, eq. 4.3),
-    /// vᵢ ← vᵢ + ε Σⱼ (mⱼ/ρ̄ᵢⱼ)(vⱼ − vᵢ)Wᵢⱼ with ε = `artificial_viscosity`: the
-    /// artificial viscosity of DFSPH, where Monaghan's Π (scaled by a sound speed)
-    /// would be unstable at incompressible time steps. Velocities live in the lanes.
-    fn xsph<K: Kernel>(&mut self, k: &K) {
-        let eps = self.params.artificial_viscosity;
-        if eps == 0.0 {
-            return;
-        }
-        let n = self.x.len();
-        let s = &mut *self;
-        s.counters.time(1, || {
-            let (dvx, dvy) = (&mut s.accel_x, &mut s.accel_y);
-            for a in [&mut *dvx, &mut *dvy] {
-                a.clear();
-                a.resize(n, 0.0);
-            }
-            let fl = &s.lanes;
-            let h2 = Pack::splat(k.support() * k.support());
-            let tiny = Pack::splat(f32::MIN_POSITIVE);
-            let half_eps = Pack::splat(0.5 * eps);
-            let bands = &s.bands;
-            symmetric_pass(
-                &s.grid,
-                bands,
-                fl,
-                [&mut dvx[..], &mut dvy[..]],
-                |i, base, valid| {
-                    let dx = Pack::splat(fl.x[i]) - lane(&fl.x, base);
-                    let dy = Pack::splat(fl.y[i]) - lane(&fl.y, base);
-                    let r2 = dx * dx + dy * dy;
-                    let ok = valid & r2.simd_lt(h2);
-                    let w = ok.select(k.w_pack(r2 * rsqrt(r2.fast_max(tiny))), Pack::ZERO);
-                    // 1/ρ̄ as ½(1/ρᵢ + 1/ρⱼ), as in the force pass.
-                    let f = half_eps * w * (Pack::splat(fl.inv_rho[i]) + lane(&fl.inv_rho, base));
-                    let vx = lane(&fl.vx, base) - Pack::splat(fl.vx[i]);
-                    let vy = lane(&fl.vy, base) - Pack::splat(fl.vy[i]);
-                    let (mj, mi) = (lane(&fl.m, base), Pack::splat(fl.m[i]));
-                    (
-                        [mj * f * vx, mj * f * vy],
-                        [-(mi * f * vx), -(mi * f * vy)],
-                        ok,
-                    )
-                },
-            );
-            let (dvx, dvy) = (&*dvx, &*dvy);
-            let bnd = &s.boundary;
-            let Lanes {
-                x,
-                y,
-                vx,
-                vy,
-                inv_rho,
-                ..
-            } = &mut s.lanes;
-            vx[..n]
-                .par_iter_mut()
-                .zip(vy[..n].par_iter_mut())
-                .enumerate()
-                .with_min_len(MIN_CHUNK)
-                .for_each(|(i, (vxi, vyi))| {
-                    // Walls smooth towards their zero velocity: a numerical wall
-                    // friction, the counterpart of Π against walls in WCSPH.
-                    let xi = Vec2::new(x[i], y[i]);
-                    let mut sw = Pack::ZERO;
-                    for r in bnd.ranges_near(xi) {
-                        for_each_chunk(r, |base, valid| {
-                            let dx = Pack::splat(xi.x) - lane(&bnd.lanes.x, base);
-                            let dy = Pack::splat(xi.y) - lane(&bnd.lanes.y, base);
-                            let r2 = dx * dx + dy * dy;
-                            let ok = valid & r2.simd_lt(h2);
-                            let w = k.w_pack(r2 * rsqrt(r2.fast_max(tiny)));
-                            let f = Pack::splat(inv_rho[i]) + lane(&bnd.lanes.inv_rho, base);
-                            sw += ok.select(lane(&bnd.lanes.m, base) * w * f, Pack::ZERO);
-                        });
-                    }
-                    let wall = (0.5 * eps * total(sw)).min(1.0);
-                    *vxi += dvx[i] - wall * *vxi;
-                    *vyi += dvy[i] - wall * *vyi;
+                // vᵢ −= Δt Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ)∇Wᵢⱼ − Δt (κᵢ/ρᵢ) Σ_b m_b∇W_ib.
+                let kappa = &*kappa;
+                let out = &mut s.scratch_v2;
+                out.resize(n, Vec2::ZERO);
+                s.lists.map(out, |i, p, ws| {
+                    let a = ws.grad_total * kappa[i] + gather_scale(&p, kappa);
+                    v[i] - a * dt
                 });
+                std::mem::swap(&mut s.v, out);
+            }
         });
-    }
-
-    /// Velocities into the lanes (after non-pressure forces).
-    fn load_velocities(&mut self) {
-        let n = self.v.len();
-        let l = &mut self.lanes;
-        for (i, v) in self.v.iter().enumerate().take(n) {
-            l.vx[i] = v.x;
-            l.vy[i] = v.y;
-        }
-    }
-
-    /// Velocities back from the lanes (after a solve).
-    fn store_velocities(&mut self) {
-        let l = &self.lanes;
-        for (i, v) in self.v.iter_mut().enumerate() {
-            *v = Vec2::new(l.vx[i], l.vy[i]);
-        }
+        warm.clear();
+        warm.extend(applied.iter().map(|&a| a * scale));
+        iterations
     }
 }

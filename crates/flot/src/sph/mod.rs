@@ -20,6 +20,7 @@
 //!   pressure is clamped by default ([`NegativePressure`]).
 
 mod boundary;
+mod pairs;
 mod params;
 
 pub use params::{NegativePressure, SphMethod, SphParams, WallMode, WallVelocity};
@@ -137,6 +138,10 @@ pub struct SphSolver {
     dfsph_ready: bool,
     /// DFSPH: what the last step's solves did.
     stats: dfsph::SolveStats,
+    /// DFSPH: the step's neighbour lists with their kernel values.
+    lists: pairs::PairLists,
+    /// DFSPH: the previous step's κ, to warm-start the solves.
+    warm: dfsph::WarmStart,
     // Scratch.
     /// x*, v, m, then p/ρ² and 1/ρ in SIMD-friendly arrays, for the neighbour loops.
     lanes: Lanes,
@@ -146,11 +151,11 @@ pub struct SphSolver {
     accel_y: Vec<f32>,
     scratch_a: Vec<f32>,
     scratch_b: Vec<f32>,
-    scratch_c: Vec<f32>,
     order: Vec<u32>,
     /// Row bands of the symmetric pair passes, rebuilt with the cell sort.
     bands: Vec<Band>,
     scratch_v2: Vec<Vec2>,
+    scratch_vv: Vec<(Vec2, Vec2)>,
     scratch_f: Vec<f32>,
     scratch_u: Vec<u32>,
     grid: CellGrid,
@@ -388,6 +393,8 @@ impl SphSolver {
             alpha: Vec::new(),
             dfsph_ready: false,
             stats: dfsph::SolveStats::default(),
+            lists: pairs::PairLists::default(),
+            warm: dfsph::WarmStart::default(),
             lanes: Lanes::default(),
             x_pred: Vec::with_capacity(n),
             accel: vec![Vec2::ZERO; n],
@@ -395,10 +402,10 @@ impl SphSolver {
             accel_y: Vec::new(),
             scratch_a: Vec::new(),
             scratch_b: Vec::new(),
-            scratch_c: Vec::new(),
             order: Vec::with_capacity(n),
             bands: Vec::new(),
             scratch_v2: Vec::with_capacity(n),
+            scratch_vv: Vec::new(),
             scratch_f: Vec::with_capacity(n),
             scratch_u: Vec::with_capacity(n),
             boundary,
@@ -436,10 +443,11 @@ impl SphSolver {
         self.params.support_radius()
     }
 
-    /// Time step for the next step: CFL on the sound speed plus the fastest
+    /// The step the stability conditions allow, before it is shortened to land
+    /// on a requested time: CFL on the sound speed plus the fastest
     /// particle, the viscous condition and the force condition (Monaghan 1992,
     /// sec. 10; Morris et al. 1997, eqs. 11–12), all with the smoothing length ℓ = h/2.
-    fn choose_dt(&self, limit: f64) -> f32 {
+    fn free_dt(&self) -> f32 {
         let p = &self.params;
         let l = 0.5 * p.support_radius();
         let dt = match p.fixed_dt {
@@ -460,7 +468,15 @@ impl SphSolver {
                 dt.min(p.max_dt)
             }
         };
-        let dt = (dt * self.dt_scale) as f64;
+        dt * self.dt_scale
+    }
+
+    /// Time step for the next step: [`SphSolver::free_dt`], shortened to reach
+    /// `limit` (s), and the time (s, f64) the step advances the clock by: exactly
+    /// `limit` on the step that reaches it, so that `advance_to` lands on its
+    /// target instead of leaving a rounding sliver of a step (f32 Δt summed in f64).
+    fn choose_dt(&self, limit: f64) -> (f32, f64) {
+        let dt = self.free_dt() as f64;
         // Reach `limit` in one or two even steps rather than leaving a sliver: a
         // tiny last step is harmless to WCSPH but makes DFSPH's κ ∝ 1/Δt² explode.
         let dt = if limit <= dt {
@@ -470,14 +486,15 @@ impl SphSolver {
         } else {
             dt
         };
-        dt.max(1e-12) as f32
+        let dt = dt.max(1e-12);
+        (dt as f32, dt)
     }
 
     fn try_step(&mut self, dt_limit: f64) -> Result<(), SimError> {
         if self.params.method == SphMethod::Dfsph {
             return self.try_step_dfsph(dt_limit);
         }
-        let dt = self.choose_dt(dt_limit);
+        let (dt, advance) = self.choose_dt(dt_limit);
         self.dt = dt;
         self.counters.begin_step();
         self.external_forces(dt);
@@ -490,7 +507,7 @@ impl SphSolver {
         });
         self.integrate(dt);
         self.walls_and_checks(7)?;
-        self.time += dt as f64;
+        self.time += advance;
         self.step += 1;
         Ok(())
     }
@@ -563,6 +580,13 @@ impl SphSolver {
             std::mem::swap(&mut s.mass, &mut s.scratch_f);
             gather(&s.id, o, &mut s.scratch_u);
             std::mem::swap(&mut s.id, &mut s.scratch_u);
+            // DFSPH's pressure, summed over both solves, is half-made at its sort.
+            for w in [&mut s.warm.density, &mut s.warm.divergence, &mut s.pressure] {
+                if w.len() == o.len() {
+                    gather(w, o, &mut s.scratch_f);
+                    std::mem::swap(w, &mut s.scratch_f);
+                }
+            }
             s.lanes.load(&s.x_pred, &s.v, &s.mass);
             s.grid.bands_into(BAND_ROWS, &mut s.bands);
             if let Some(per) = &mut s.periodic {
@@ -934,12 +958,14 @@ impl SphSolver {
             self.step = b.step;
             self.max_speed = self.v.iter().map(|v| v.length()).fold(0.0, f32::max);
             self.dfsph_ready = false;
+            self.warm.clear();
         }
     }
 
     fn resize_derived(&mut self) {
         let n = self.x.len();
         self.dfsph_ready = false;
+        self.warm.clear();
         self.density.resize(n, self.params.rest_density);
         self.pressure.resize(n, 0.0);
         self.accel.resize(n, Vec2::ZERO);

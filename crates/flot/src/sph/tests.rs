@@ -42,7 +42,7 @@ fn uniform_flow_feels_no_viscosity() {
 
 #[test]
 fn hydrostatic_tank_matches_rho_g_depth() {
-    hydrostatic_tank(&[], 0);
+    hydrostatic_tank(&[], 0, 0.0);
 }
 
 #[test]
@@ -50,15 +50,48 @@ fn dfsph_hydrostatic_tank_matches_rho_g_depth() {
     // DFSPH's κ of the bottom layer also carries the wall reaction, applied
     // one-sidedly (as in Bender's reference implementation), so it is not the
     // physical pressure there: the bins within h of the floor are left out.
-    hydrostatic_tank(&[("solver.method", "\"dfsph\"")], 1);
+    // Its per-step κ also holds the correction of the step's residual density
+    // error, ∝ 1/Δt², which rings from step to step (L2 2–9% here, and more
+    // for a few steps after a change of Δt): the pressure is averaged over
+    // 0.1 s of free steps, as a pressure probe would.
+    hydrostatic_tank(&[("solver.method", "\"dfsph\"")], 1, 0.1);
 }
 
-/// The tank settles with binned pressure within 5% (L2) of ρg(H − y) over all
-/// bins but the lowest `skip`, density error below 1% and no flow.
-fn hydrostatic_tank(sets: &[(&str, &str)], skip: usize) {
+/// The tank settles with binned pressure, averaged over `average` seconds
+/// after t = 1.5 − `average`, within 5% (L2) of ρg(H − y) over all bins but the lowest `skip`,
+/// density error below 1% and no flow.
+fn hydrostatic_tank(sets: &[(&str, &str)], skip: usize, average: f64) {
     let mut s = sim("hydrostatic", sets);
     let depth = s.scene().fluid_height();
-    s.advance_to(1.5).expect("stable");
+    s.advance_to(1.5 - average).expect("stable");
+    if average > 0.0 {
+        // Past the ringing after advance_to's shortened steps.
+        for _ in 0..10 {
+            s.step().expect("stable");
+        }
+    }
+    // Σ p dt per particle id.
+    let mut sum = std::collections::HashMap::<u32, f64>::new();
+    let mut span = 0.0;
+    while span < average {
+        let t0 = s.time();
+        s.step().expect("stable");
+        span += s.time() - t0;
+        let p = s.particles().expect("particles");
+        for (&id, &pi) in p.id.iter().zip(p.pressure) {
+            *sum.entry(id).or_default() += f64::from(pi) * (s.time() - t0);
+        }
+    }
+    let view = s.particles().expect("particles");
+    let mean: Vec<f32> = if average > 0.0 {
+        view.id.iter().map(|id| (sum[id] / span) as f32).collect()
+    } else {
+        view.pressure.to_vec()
+    };
+    let averaged = crate::sim::ParticleView {
+        pressure: &mean,
+        ..view
+    };
     let d = s.diagnostics();
     assert!(
         d.max_density_error < 0.01,
@@ -66,13 +99,8 @@ fn hydrostatic_tank(sets: &[(&str, &str)], skip: usize) {
         d.max_density_error
     );
     let g = 9.81f64;
-    let err = crate::validation::hydrostatic::binned_pressure(
-        &s.particles().expect("particles"),
-        f64::from(depth),
-        g,
-        skip,
-    )
-    .error;
+    let err =
+        crate::validation::hydrostatic::binned_pressure(&averaged, f64::from(depth), g, skip).error;
     eprintln!(
         "hydrostatic {sets:?}: binned pressure L2 error {err:.4}, max density error {:.4}, max speed {:.2e} m/s",
         d.max_density_error, d.max_speed

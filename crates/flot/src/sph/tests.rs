@@ -169,6 +169,29 @@ fn same_seed_gives_identical_output() {
 }
 
 #[test]
+fn dfsph_is_identical_across_runs_and_thread_counts() {
+    // Its neighbour-list sweeps only gather, each sum in list order.
+    let run = || {
+        let mut s = sim(
+            "dam-break",
+            &[("solver.method", "\"dfsph\""), ("solver.spacing", "0.04")],
+        );
+        s.advance_to(0.3).expect("stable");
+        let p = s.particles().expect("particles");
+        (p.position.to_vec(), p.velocity.to_vec(), p.pressure.to_vec())
+    };
+    let pool = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .expect("pool")
+    };
+    let a = pool(2).install(run);
+    assert!(a == pool(2).install(run), "two runs of the same scene differ");
+    assert!(a == pool(1).install(run), "1-thread run differs");
+}
+
+#[test]
 fn runaway_is_reported_with_step_and_particle() {
     // A far too large fixed dt with a stiff fluid must be caught, not produce NaN silently.
     let mut s = sim(

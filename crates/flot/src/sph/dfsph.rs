@@ -99,9 +99,11 @@ impl SphSolver {
         // Correcting it all within the sliver needs velocities ∝ 1/Δt (6e3 m/s
         // in a tank at rest after a 2e-9 s step, before this).
         let tau = self.free_dt().max(dt);
+        // Nor is its κ (∝ 1/Δt for the residual it corrects) a guess for the next step.
+        let keep_warm = dt >= 0.5 * tau;
         self.external_forces(dt);
         self.non_pressure(dt);
-        self.stats.density_iterations = self.solve(dt, Target::Density(dt / tau), 2);
+        self.stats.density_iterations = self.solve(dt, Target::Density(dt / tau), keep_warm, 2);
         let (x, v) = (&mut self.x, &self.v);
         self.counters.time(3, || {
             x.par_iter_mut()
@@ -111,7 +113,7 @@ impl SphSolver {
         });
         self.walls_and_checks(4)?;
         with_kernel!(self.params.kernel, h, |k| self.neighbourhood(&k));
-        self.stats.divergence_iterations = self.solve(dt, Target::Divergence, 7);
+        self.stats.divergence_iterations = self.solve(dt, Target::Divergence, keep_warm, 7);
         self.max_speed = self.v.iter().map(|v| v.length()).fold(0.0, f32::max);
         self.time += advance;
         self.step += 1;
@@ -191,7 +193,8 @@ impl SphSolver {
     /// step's κ): the first iteration's error picks the compressed particles,
     /// which first get half the previous step's κ (as SPlisHSPlasH's DFSPH does;
     /// see [`WarmStart`] for its Δt scaling), then the iterations correct the rest.
-    fn solve(&mut self, dt: f32, target: Target, phase: usize) -> u32 {
+    /// A shortened step (`keep_warm` false) uses the guess but keeps it for the next.
+    fn solve(&mut self, dt: f32, target: Target, keep_warm: bool, phase: usize) -> u32 {
         let n = self.x.len();
         let p = &self.params;
         let rho0 = p.rest_density;
@@ -270,8 +273,10 @@ impl SphSolver {
                 std::mem::swap(&mut s.v, out);
             }
         });
-        warm.clear();
-        warm.extend(applied.iter().map(|&a| a * scale));
+        if keep_warm {
+            warm.clear();
+            warm.extend(applied.iter().map(|&a| a * scale));
+        }
         iterations
     }
 }

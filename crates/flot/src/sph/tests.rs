@@ -169,6 +169,37 @@ fn same_seed_gives_identical_output() {
 }
 
 #[test]
+fn dfsph_tank_stays_at_rest_through_a_sliver_step() {
+    // A step of a few nanoseconds (a caller asking for a time just past the
+    // current one) must not correct the whole standing density error within
+    // itself: that took velocities ∝ 1/Δt (6e3 m/s here before the fix).
+    let mut s = sim("hydrostatic", &[("solver.method", "\"dfsph\"")]);
+    s.advance_to(0.5).expect("stable");
+    let calm = s.diagnostics().max_speed;
+    s.advance_to(0.5 + 3e-9).expect("stable");
+    let after = s.diagnostics();
+    assert!(
+        after.step > 0 && after.time > 0.5,
+        "the sliver step was taken"
+    );
+    for _ in 0..5 {
+        s.step().expect("stable");
+    }
+    let later = s.diagnostics().max_speed;
+    eprintln!(
+        "max speed: {calm:.3e} before, {:.3e} after the sliver, {later:.3e} five steps on",
+        after.max_speed
+    );
+    let bound = 2.0 * calm.max(0.01);
+    assert!(
+        after.max_speed < bound,
+        "max speed {} after the sliver",
+        after.max_speed
+    );
+    assert!(later < bound, "max speed {later} five steps on");
+}
+
+#[test]
 fn dfsph_is_identical_across_runs_and_thread_counts() {
     // Its neighbour-list sweeps only gather, each sum in list order.
     let run = || {
@@ -178,7 +209,11 @@ fn dfsph_is_identical_across_runs_and_thread_counts() {
         );
         s.advance_to(0.3).expect("stable");
         let p = s.particles().expect("particles");
-        (p.position.to_vec(), p.velocity.to_vec(), p.pressure.to_vec())
+        (
+            p.position.to_vec(),
+            p.velocity.to_vec(),
+            p.pressure.to_vec(),
+        )
     };
     let pool = |n| {
         rayon::ThreadPoolBuilder::new()
@@ -187,7 +222,10 @@ fn dfsph_is_identical_across_runs_and_thread_counts() {
             .expect("pool")
     };
     let a = pool(2).install(run);
-    assert!(a == pool(2).install(run), "two runs of the same scene differ");
+    assert!(
+        a == pool(2).install(run),
+        "two runs of the same scene differ"
+    );
     assert!(a == pool(1).install(run), "1-thread run differs");
 }
 

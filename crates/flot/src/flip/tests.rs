@@ -366,3 +366,73 @@ fn apic_keeps_rotation_that_pic_loses() {
     assert!(apic < 1.02, "APIC gained energy: {apic}");
     assert!(apic > pic + 0.2, "APIC {apic} vs PIC {pic}");
 }
+
+/// Release timings of the `flot bench flip` scene at 100k particles, on 1 and
+/// 2 threads, with a checksum of the final state (equal checksums: bit-identical
+/// runs): `cargo test --release -p flot flip_bench -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn flip_bench() {
+    let steps = 100;
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| {
+            let mut f = flip(&bench_scene(100_000).expect("bench scene"));
+            for _ in 0..10 {
+                f.step(f64::INFINITY).expect("stable");
+            }
+            f.counters_mut().reset();
+            let (cpu0, mut iterations) = (cpu_seconds(), 0u64);
+            let start = std::time::Instant::now();
+            for _ in 0..steps {
+                f.step(f64::INFINITY).expect("stable");
+                iterations += f.iterations as u64;
+            }
+            let wall = start.elapsed().as_secs_f64();
+            let cpu = cpu_seconds() - cpu0;
+            let p = f.particles().expect("particles");
+            let sum = p
+                .position
+                .iter()
+                .chain(p.velocity)
+                .fold(0u64, |h, v| {
+                    (h ^ (v.x.to_bits() as u64) << 32 ^ v.y.to_bits() as u64)
+                        .wrapping_mul(0x100000001b3)
+                });
+            let d = f.diagnostics();
+            eprintln!(
+                "{threads} thread(s), {} particles, {} cells: {:.1} steps/s, {:.2} ms CPU per step, {:.1} CG iterations per step, KE {:.6e}, checksum {sum:016x}",
+                p.len(),
+                f.g.nx * f.g.ny,
+                steps as f64 / wall,
+                1e3 * cpu / steps as f64,
+                iterations as f64 / steps as f64,
+                d.kinetic_energy
+            );
+            let c = f.counters();
+            let phases: Vec<String> = c
+                .names()
+                .iter()
+                .zip(c.total())
+                .map(|(n, t)| format!("{n} {:.2}", 1e3 * t / steps as f64))
+                .collect();
+            eprintln!("    ms per step: {}", phases.join(", "));
+        });
+    }
+}
+
+/// User + system CPU seconds of this process (Linux /proc/self/stat, 100 ticks/s).
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").expect("Linux /proc");
+    let rest = stat.rsplit_once(')').expect("stat format").1;
+    let t: Vec<f64> = rest
+        .split_whitespace()
+        .skip(11)
+        .take(2)
+        .map(|f| f.parse().expect("tick count"))
+        .collect();
+    (t[0] + t[1]) / 100.0
+}

@@ -96,6 +96,9 @@ impl Poisson {
 
     fn build_masked(&mut self, g: &Geom, s: &[f32], fluid: Option<&[bool]>, x: &mut [f64]) {
         let n = g.len();
+        let st = g.stride;
+        // Every entry of the coefficients and of r, d, q, b is rewritten before it
+        // is read; z is written on the interior only, its ghost ring must be zero.
         for a in [
             &mut self.diag,
             &mut self.ax,
@@ -107,55 +110,71 @@ impl Poisson {
             &mut self.bn,
             &mut self.b,
             &mut self.r,
-            &mut self.z,
             &mut self.d,
             &mut self.q,
         ] {
-            a.clear();
             a.resize(n, 0.0);
         }
+        self.z.clear();
+        self.z.resize(n, 0.0);
         self.partial.clear();
         self.partial.resize(g.rows.div_ceil(ROWS_PER_TASK), 0.0);
-        let st = g.stride;
-        let mut dirichlet = false;
-        for j in 1..=g.ny {
-            for i in 1..=g.nx {
-                let c = g.idx(i, j);
-                let sc = s[c] as f64;
-                if sc == 0.0 || fluid.is_some_and(|f| !f[c]) {
-                    continue;
+        let [px, py] = g.periodic;
+        let unknown_at = |c: usize| s[c] != 0.0 && fluid.is_none_or(|f| f[c]);
+        // Rows are independent: diagonals, and whether any unknown touches a
+        // Dirichlet cell (an open ghost cell or air).
+        let dirichlet = self
+            .diag
+            .par_chunks_mut(st)
+            .enumerate()
+            .map(|(j, row)| {
+                let mut dirichlet = false;
+                for (i, d) in row.iter_mut().enumerate() {
+                    let c = j * st + i;
+                    let interior = (1..=g.nx).contains(&i) && (1..=g.ny).contains(&j);
+                    if !interior || !unknown_at(c) {
+                        *d = 0.0;
+                        continue;
+                    }
+                    let nb = [c - 1, c + 1, c - st, c + st];
+                    let sum: f64 = nb.iter().map(|&k| s[k] as f64).sum();
+                    *d = s[c] as f64 * sum;
+                    let ghost = [
+                        i == 1 && !px,
+                        i == g.nx && !px,
+                        j == 1 && !py,
+                        j == g.ny && !py,
+                    ];
+                    let air = |k: usize| fluid.is_some_and(|f| !f[k]);
+                    dirichlet |= nb
+                        .iter()
+                        .zip(ghost)
+                        .any(|(&k, gh)| (gh || air(k)) && s[k] > 0.0);
                 }
-                let nb = [c - 1, c + 1, c - st, c + st];
-                let sum: f64 = nb.iter().map(|&k| s[k] as f64).sum();
-                self.diag[c] = sc * sum;
-                let [px, py] = g.periodic;
-                let ghost = [
-                    i == 1 && !px,
-                    i == g.nx && !px,
-                    j == 1 && !py,
-                    j == g.ny && !py,
-                ];
-                let air = |k: usize| fluid.is_some_and(|f| !f[k]);
-                dirichlet |= nb
-                    .iter()
-                    .zip(ghost)
-                    .any(|(&k, gh)| (gh || air(k)) && s[k] > 0.0);
-            }
-        }
-        for j in 1..=g.ny {
-            for i in 1..=g.nx {
-                let c = g.idx(i, j);
-                if self.diag[c] == 0.0 {
-                    continue;
+                dirichlet
+            })
+            .reduce(|| false, |a, b| a || b);
+        let diag = &self.diag;
+        self.ax
+            .par_chunks_mut(st)
+            .zip(self.ay.par_chunks_mut(st))
+            .enumerate()
+            .for_each(|(j, (axr, ayr))| {
+                for (i, (ax, ay)) in axr.iter_mut().zip(ayr.iter_mut()).enumerate() {
+                    let c = j * st + i;
+                    let here = diag[c] > 0.0;
+                    *ax = if here && i < g.nx && diag[c + 1] > 0.0 {
+                        -(s[c] as f64 * s[c + 1] as f64)
+                    } else {
+                        0.0
+                    };
+                    *ay = if here && j < g.ny && diag[c + st] > 0.0 {
+                        -(s[c] as f64 * s[c + st] as f64)
+                    } else {
+                        0.0
+                    };
                 }
-                if i < g.nx && self.diag[c + 1] > 0.0 {
-                    self.ax[c] = -(s[c] as f64 * s[c + 1] as f64);
-                }
-                if j < g.ny && self.diag[c + st] > 0.0 {
-                    self.ay[c] = -(s[c] as f64 * s[c + st] as f64);
-                }
-            }
-        }
+            });
         self.singular = !dirichlet;
         self.periodic = g.periodic;
         let unknown = |c: usize| self.diag[c] > 0.0;
@@ -188,72 +207,124 @@ impl Poisson {
         self.blocks = (0..nb)
             .map(|k| (1 + k * g.ny / nb, (k + 1) * g.ny / nb))
             .collect();
-        // The preconditioner's vertical couplings: those across a band edge are dropped.
-        let mut ayp = self.ay.clone();
-        for &(_, last) in &self.blocks[..nb - 1] {
-            ayp[g.idx(0, last)..g.idx(0, last + 1)].fill(0.0);
+        // The preconditioner's vertical couplings: those across a band edge are
+        // dropped. `kept(j)`: whether row j keeps its couplings to row j + 1.
+        let blocks = &self.blocks;
+        let (ax, ay) = (&self.ax, &self.ay);
+        let kept = |j: usize| !blocks[..nb - 1].iter().any(|&(_, last)| last == j);
+        // MIC(0) factor (Bridson 2015, fig. 5.7), each band on its own: the
+        // couplings to the band below are dropped, so it reads nothing there.
+        let (head, mut rest) = self.prec.split_at_mut(st);
+        head.fill(0.0);
+        let mut bands = Vec::with_capacity(nb);
+        for &(first, last) in blocks {
+            let (band, tail) = rest.split_at_mut((last + 1 - first) * st);
+            bands.push((band, first));
+            rest = tail;
         }
-        // MIC(0) factor (Bridson 2015, fig. 5.7).
-        for j in 1..=g.ny {
-            for i in 1..=g.nx {
-                let c = g.idx(i, j);
-                let a = self.diag[c];
-                if a == 0.0 {
-                    continue;
+        rest.fill(0.0);
+        bands.into_par_iter().for_each(|(prec, first)| {
+            for (k, j) in (first..first + prec.len() / st).enumerate() {
+                let (row, off) = (k * st, j * st);
+                prec[row] = 0.0;
+                prec[row + st - 1] = 0.0;
+                let (below, here) = (k > 0, kept(j));
+                for i in 1..=g.nx {
+                    let (l, c) = (row + i, off + i);
+                    let a = diag[c];
+                    if a == 0.0 {
+                        prec[l] = 0.0;
+                        continue;
+                    }
+                    let pw = prec[l - 1];
+                    let (ps, ays) = if below {
+                        (prec[l - st], ay[c - st])
+                    } else {
+                        (0.0, 0.0)
+                    };
+                    let axw = ax[c - 1];
+                    let ayw = if here { ay[c - 1] } else { 0.0 };
+                    let mut e = a
+                        - (axw * pw).powi(2)
+                        - (ays * ps).powi(2)
+                        - MIC_TAU * (axw * ayw * pw * pw + ays * ax[c - st] * ps * ps);
+                    if e < MIC_SIGMA * a {
+                        e = a;
+                    }
+                    prec[l] = 1.0 / e.sqrt();
                 }
-                let (pw, ps) = (self.prec[c - 1], self.prec[c - st]);
-                let (axw, ays) = (self.ax[c - 1], ayp[c - st]);
-                let mut e = a
-                    - (axw * pw).powi(2)
-                    - (ays * ps).powi(2)
-                    - MIC_TAU * (axw * ayp[c - 1] * pw * pw + ays * self.ax[c - st] * ps * ps);
-                if e < MIC_SIGMA * a {
-                    e = a;
-                }
-                self.prec[c] = 1.0 / e.sqrt();
             }
-        }
+        });
         // Folding the preconditioner into the off-diagonals leaves one
         // multiply-add on each sweep's serial dependency (z of the previous cell).
-        for c in st + 1..n - st - 1 {
-            let p = self.prec[c];
-            self.fw[c] = self.ax[c - 1] * self.prec[c - 1] * p;
-            self.fs[c] = ayp[c - st] * self.prec[c - st] * p;
-            self.be[c] = self.ax[c] * p * p;
-            self.bn[c] = ayp[c] * p * p;
-        }
-        for (xc, &a) in x.iter_mut().zip(&self.diag) {
-            if a == 0.0 {
-                *xc = 0.0;
-            }
-        }
+        let prec = &self.prec;
+        self.fw
+            .par_chunks_mut(st)
+            .zip(self.fs.par_chunks_mut(st))
+            .zip(self.be.par_chunks_mut(st).zip(self.bn.par_chunks_mut(st)))
+            .enumerate()
+            .for_each(|(j, ((fw, fs), (be, bn)))| {
+                let (below, here) = (j > 0 && kept(j - 1), kept(j));
+                for i in 0..st {
+                    let c = j * st + i;
+                    let p = prec[c];
+                    if p == 0.0 {
+                        (fw[i], fs[i], be[i], bn[i]) = (0.0, 0.0, 0.0, 0.0);
+                        continue;
+                    }
+                    let ays = if below { ay[c - st] } else { 0.0 };
+                    let ayc = if here { ay[c] } else { 0.0 };
+                    fw[i] = ax[c - 1] * prec[c - 1] * p;
+                    fs[i] = ays * prec[c - st] * p;
+                    be[i] = ax[c] * p * p;
+                    bn[i] = ayc * p * p;
+                }
+            });
+        x.par_iter_mut()
+            .zip(self.diag.par_iter())
+            .with_min_len(4096)
+            .for_each(|(xc, &a)| {
+                if a == 0.0 {
+                    *xc = 0.0;
+                }
+            });
     }
 
-    /// Right-hand side b = −D over the unknowns (mean removed when the system is
-    /// singular, i.e. the fluid is closed); returns max |b|.
-    fn rhs(&mut self, g: &Geom, u: &[f32], v: &[f32], target: Option<&[f32]>) -> f64 {
-        let mut sum = 0.0;
-        let mut count = 0usize;
-        for j in 1..=g.ny {
-            for i in 1..=g.nx {
-                let c = g.idx(i, j);
-                if self.diag[c] > 0.0 {
-                    let b = target.map_or(0.0, |t| t[c] as f64) - flux(g, u, v, c);
-                    self.b[c] = b;
+    /// Right-hand side b = −D over the unknowns, zero elsewhere (mean removed
+    /// when the system is singular, i.e. the fluid is closed).
+    fn rhs(&mut self, g: &Geom, u: &[f32], v: &[f32], target: Option<&[f32]>) {
+        let diag = &self.diag;
+        self.b
+            .par_chunks_mut(g.stride)
+            .enumerate()
+            .for_each(|(j, row)| {
+                for (i, b) in row.iter_mut().enumerate() {
+                    let c = j * g.stride + i;
+                    *b = if diag[c] > 0.0 {
+                        target.map_or(0.0, |t| t[c] as f64) - flux(g, u, v, c)
+                    } else {
+                        0.0
+                    };
+                }
+            });
+        if self.singular {
+            // Serial: the mean of a closed system sums in one fixed order.
+            let (mut sum, mut count) = (0.0, 0usize);
+            for (&b, &a) in self.b.iter().zip(diag) {
+                if a > 0.0 {
                     sum += b;
                     count += 1;
                 }
             }
-        }
-        if self.singular && count > 0 {
-            let mean = sum / count as f64;
-            for (b, &a) in self.b.iter_mut().zip(&self.diag) {
-                if a > 0.0 {
-                    *b -= mean;
+            if count > 0 {
+                let mean = sum / count as f64;
+                for (b, &a) in self.b.iter_mut().zip(diag) {
+                    if a > 0.0 {
+                        *b -= mean;
+                    }
                 }
             }
         }
-        self.b.iter().fold(0.0, |m, b| m.max(b.abs()))
     }
 
     /// Solves A x = −D by MIC(0)-preconditioned conjugate gradient from the warm

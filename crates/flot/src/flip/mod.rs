@@ -33,7 +33,7 @@ use crate::error::{SceneError, SimError};
 use crate::grid::pressure::{Poisson, apply_gradient, flux};
 use crate::grid::{Geom, GridView, Obstacle, ObstacleShape, set_drag_target};
 use crate::lanes::for_each_band;
-use crate::neighbours::{CellGrid, gather};
+use crate::neighbours::{Band, CellGrid, gather};
 use crate::scene::{Domain, Scene, SolverConfig};
 use crate::sim::{ParticleView, PointForce, Solver};
 use glam::Vec2;
@@ -52,6 +52,11 @@ const PHASES: &[&str] = &[
 
 /// Cell rows per band of the separation pass (see [`CellGrid::bands`]).
 const BAND_ROWS: usize = 4;
+
+/// Cell rows of the separation grid per band of the splatting (about five
+/// MAC rows): particles move less than a band between the sort and the
+/// splat, so bands two apart write disjoint rows.
+const SPLAT_ROWS: usize = 12;
 
 /// Minimum particles per rayon task.
 const MIN_CHUNK: usize = 1024;
@@ -153,6 +158,8 @@ pub struct FlipSolver {
     /// Splatting sums (Σ w·v, Σ w) of the u and v faces.
     acc_u: Vec<[f32; 2]>,
     acc_w: Vec<[f32; 2]>,
+    /// Particle bands of the splatting (rows of the separation grid).
+    bands: Vec<Band>,
     /// Open fraction per cell: 0 in walls and obstacles.
     s: Vec<f32>,
     solid_vel: Vec<Vec2>,
@@ -258,6 +265,7 @@ impl FlipSolver {
             w_prev: zeros.clone(),
             acc_u: vec![[0.0; 2]; len],
             acc_w: vec![[0.0; 2]; len],
+            bands: Vec::new(),
             s: vec![1.0; len],
             solid_vel: vec![Vec2::ZERO; len],
             kind: vec![AIR; len],
@@ -601,38 +609,46 @@ impl FlipSolver {
     /// `transferVelocities(toGrid)`): face velocity = Σ wᵢvᵢ / Σ wᵢ with bilinear
     /// weights wᵢ; faces beside a solid take the solid's velocity. Particle counts
     /// at the cell centres (same weights) give the density of the drift
-    /// compensation. Sequential: a fixed order of additions, deterministic.
+    /// compensation. Splatted in row bands ([`splat_bands`]): a fixed order of
+    /// additions, deterministic for any thread count.
     fn particles_to_grid(&mut self) {
         let s = &mut *self;
         let g = s.g;
         s.counters.time(3, || {
-            s.acc_u.fill([0.0; 2]);
-            s.acc_w.fill([0.0; 2]);
-            s.count.fill(0.0);
             let st = g.stride;
             let inv_n0 = 1.0 / s.rest_count;
             let h = g.h;
-            for ((p, vel), [cx, cy]) in s.x.iter().zip(&s.v).zip(&s.affine) {
-                let [cu, cv, cc] = coords(&g, *p);
-                // APIC (Jiang et al. 2015, eq. 6): each face gets v + C·(x_f − x_p);
-                // C is zero without APIC.
-                let (k, w, t) = stencil_t(&g, cu.0, cu.1);
-                for ((o, wk), d) in [0, 1, st, st + 1].into_iter().zip(w).zip(offsets_from(t)) {
-                    let a = &mut s.acc_u[k + o];
-                    a[0] += wk * (vel.x + h * cx.dot(d));
-                    a[1] += wk;
+            s.cells.bands_into(SPLAT_ROWS, &mut s.bands);
+            let (x, v, affine) = (&s.x, &s.v, &s.affine);
+            let acc = Splat {
+                u: &mut s.acc_u,
+                w: &mut s.acc_w,
+                n: &mut s.count,
+            };
+            splat_bands(&g, &s.bands, x, acc, |acc, own, base| {
+                for i in own {
+                    let (p, vel, [cx, cy]) = (x[i], v[i], affine[i]);
+                    let [cu, cv, cc] = coords(&g, p);
+                    // APIC (Jiang et al. 2015, eq. 6): each face gets v + C·(x_f − x_p);
+                    // C is zero without APIC.
+                    let (k, w, t) = stencil_t(&g, cu.0, cu.1);
+                    for ((o, wk), d) in [0, 1, st, st + 1].into_iter().zip(w).zip(offsets_from(t)) {
+                        let a = &mut acc.u[k + o - base];
+                        a[0] += wk * (vel.x + h * cx.dot(d));
+                        a[1] += wk;
+                    }
+                    let (k, w, t) = stencil_t(&g, cv.0, cv.1);
+                    for ((o, wk), d) in [0, 1, st, st + 1].into_iter().zip(w).zip(offsets_from(t)) {
+                        let a = &mut acc.w[k + o - base];
+                        a[0] += wk * (vel.y + h * cy.dot(d));
+                        a[1] += wk;
+                    }
+                    let (k, w) = stencil(&g, cc.0, cc.1);
+                    for (o, wk) in [0, 1, st, st + 1].into_iter().zip(w) {
+                        acc.n[k + o - base] += wk * inv_n0;
+                    }
                 }
-                let (k, w, t) = stencil_t(&g, cv.0, cv.1);
-                for ((o, wk), d) in [0, 1, st, st + 1].into_iter().zip(w).zip(offsets_from(t)) {
-                    let a = &mut s.acc_w[k + o];
-                    a[0] += wk * (vel.y + h * cy.dot(d));
-                    a[1] += wk;
-                }
-                let (k, w) = stencil(&g, cc.0, cc.1);
-                for (o, wk) in [0, 1, st, st + 1].into_iter().zip(w) {
-                    s.count[k + o] += wk * inv_n0;
-                }
-            }
+            });
             // `prev` keeps the particles' average even on faces beside a solid, so
             // that the FLIP increment includes the wall's correction of the normal
             // velocity (otherwise particles beside the floor keep falling).
@@ -646,7 +662,7 @@ impl FlipSolver {
                     .zip(prev.par_chunks_mut(st))
                     .zip(acc.par_chunks(st))
                     .enumerate()
-                    .for_each(|(j, ((fr, pr), wr))| {
+                    .for_each(|(j, ((fr, pr), ar))| {
                         for i in 0..st {
                             let c = j * st + i;
                             let b = c.checked_sub(other);
@@ -660,7 +676,7 @@ impl FlipSolver {
                                 (false, true) => Some(b.map_or(0.0, |b| pick(sv[b]))),
                                 (false, false) => None,
                             };
-                            let [sum, weight] = wr[i];
+                            let [sum, weight] = ar[i];
                             let mean = if weight > 0.0 {
                                 Some(sum / weight)
                             } else {
@@ -926,6 +942,80 @@ impl FlipSolver {
     /// Whether a point is inside a wall-free, obstacle-free part of the domain.
     fn open_at(&self, p: Vec2) -> bool {
         self.s[cell_of(&self.g, p)] > 0.0
+    }
+}
+
+/// Splatting sums, (Σ w·v, Σ w) of the u and v faces and Σ w/n₀ of the cell
+/// centres, or a band's rows of them.
+struct Splat<'a> {
+    u: &'a mut [[f32; 2]],
+    w: &'a mut [[f32; 2]],
+    n: &'a mut [f32],
+}
+
+/// `a` cut at the index ranges `spans` (increasing, disjoint): one slice each.
+fn cut<'a, T>(mut a: &'a mut [T], spans: &[(usize, usize)]) -> Vec<&'a mut [T]> {
+    let mut at = 0;
+    spans
+        .iter()
+        .map(|&(start, end)| {
+            let (view, tail) = std::mem::take(&mut a)[start - at..].split_at_mut(end - start);
+            (a, at) = (tail, end);
+            view
+        })
+        .collect()
+}
+
+/// Zeroes `acc` and runs `f(view, own, base)` for every non-empty particle
+/// band, where `view` is `acc` from padded index `base` on, covering every row
+/// the bilinear stencils of the particles `own` touch. Even bands run in
+/// parallel, then odd ones, when same-parity views are disjoint (otherwise
+/// that parity runs band after band): either way each entry receives its
+/// additions in the same order, whatever the thread count.
+fn splat_bands(
+    g: &Geom,
+    bands: &[Band],
+    x: &[Vec2],
+    acc: Splat<'_>,
+    f: impl Fn(Splat<'_>, std::ops::Range<usize>, usize) + Sync,
+) {
+    acc.u.fill([0.0; 2]);
+    acc.w.fill([0.0; 2]);
+    acc.n.fill(0.0);
+    // Rows spanned by the stencils (u and cell stencils share their lowest row,
+    // v stencils their highest); NaN positions map to row 0, as in `stencil`.
+    let row = |fy: f32| (fy as usize).min(g.rows - 2);
+    let spans: Vec<(std::ops::Range<usize>, (usize, usize))> = bands
+        .par_iter()
+        .filter(|b| !b.own.is_empty())
+        .map(|b| {
+            let (lo, hi) = x[b.own.clone()]
+                .iter()
+                .fold((usize::MAX, 0), |(lo, hi), p| {
+                    let y = p.y * g.inv_h;
+                    (lo.min(row(y + 0.5)), hi.max(row(y + 1.0) + 1))
+                });
+            (b.own.clone(), (lo * g.stride, (hi + 1) * g.stride))
+        })
+        .collect();
+    for parity in 0..2 {
+        let (own, rows): (Vec<_>, Vec<_>) = spans.iter().skip(parity).step_by(2).cloned().unzip();
+        if rows.windows(2).all(|w| w[0].1 <= w[1].0) {
+            let (u, w, n) = (cut(acc.u, &rows), cut(acc.w, &rows), cut(acc.n, &rows));
+            own.into_par_iter()
+                .zip(rows)
+                .zip(u.into_par_iter().zip(w).zip(n))
+                .for_each(|((own, (base, _)), ((u, w), n))| f(Splat { u, w, n }, own, base));
+        } else {
+            for own in own {
+                let view = Splat {
+                    u: &mut *acc.u,
+                    w: &mut *acc.w,
+                    n: &mut *acc.n,
+                };
+                f(view, own, 0);
+            }
+        }
     }
 }
 

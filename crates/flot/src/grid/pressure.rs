@@ -26,6 +26,11 @@ const ROWS_PER_TASK: usize = 16;
 /// never on the thread count: results stay deterministic.
 const BANDS: usize = 2;
 const MIN_BAND_ROWS: usize = 128;
+/// The free-surface (FLIP) systems start warm and take about ten iterations,
+/// so the serial sweeps are most of the solve: bands from smaller grids on
+/// (at 323 × 161 cells, 100k particles: 9.7 → 11.3 iterations, each sweep on
+/// half the rows).
+const MIN_BAND_ROWS_FREE_SURFACE: usize = 32;
 
 /// MIC(0) tuning constants (Bridson 2015, sec. 5.4: τ = 0.97, σ = 0.25).
 const MIC_TAU: f64 = 0.97;
@@ -78,7 +83,7 @@ impl Poisson {
     /// Assembles the matrix and its MIC(0) preconditioner from the open fractions `s`,
     /// and zeroes `x` outside the unknowns.
     pub fn build(&mut self, g: &Geom, s: &[f32], x: &mut [f64]) {
-        self.build_masked(g, s, None, x);
+        self.build_masked(g, s, None, MIN_BAND_ROWS, x);
     }
 
     /// The same for a free surface (Bridson 2015, sec. 5.1): only the open cells
@@ -91,10 +96,19 @@ impl Poisson {
         fluid: &[bool],
         x: &mut [f64],
     ) {
-        self.build_masked(g, s, Some(fluid), x);
+        self.build_masked(g, s, Some(fluid), MIN_BAND_ROWS_FREE_SURFACE, x);
     }
 
-    fn build_masked(&mut self, g: &Geom, s: &[f32], fluid: Option<&[bool]>, x: &mut [f64]) {
+    /// Assembly and factor; grids of at least `BANDS × min_band_rows` rows get
+    /// `BANDS` preconditioner bands.
+    fn build_masked(
+        &mut self,
+        g: &Geom,
+        s: &[f32],
+        fluid: Option<&[bool]>,
+        min_band_rows: usize,
+        x: &mut [f64],
+    ) {
         let n = g.len();
         let st = g.stride;
         // Every entry of the coefficients and of r, d, q, b is rewritten before it
@@ -199,7 +213,7 @@ impl Poisson {
         } else {
             Vec::new()
         };
-        let nb = if g.ny >= BANDS * MIN_BAND_ROWS {
+        let nb = if g.ny >= BANDS * min_band_rows {
             BANDS
         } else {
             1

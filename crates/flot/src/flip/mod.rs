@@ -164,6 +164,7 @@ pub struct FlipSolver {
     s: Vec<f32>,
     solid_vel: Vec<Vec2>,
     kind: Vec<u8>,
+    /// Open cells holding a particle (the splatting marks the cells that hold one).
     fluid: Vec<bool>,
     /// Particle density at the cell centres relative to rest, n_c/n₀ (bilinear weights).
     count: Vec<f32>,
@@ -624,6 +625,7 @@ impl FlipSolver {
                 u: &mut s.acc_u,
                 w: &mut s.acc_w,
                 n: &mut s.count,
+                held: &mut s.fluid,
             };
             splat_bands(&g, &s.bands, x, acc, |acc, own, base| {
                 for i in own {
@@ -647,6 +649,8 @@ impl FlipSolver {
                     for (o, wk) in [0, 1, st, st + 1].into_iter().zip(w) {
                         acc.n[k + o - base] += wk * inv_n0;
                     }
+                    // The cell that holds p is one of the cell stencil's rows.
+                    acc.held[cell_of(&g, p) - base] = true;
                 }
             });
             // `prev` keeps the particles' average even on faces beside a solid, so
@@ -692,23 +696,24 @@ impl FlipSolver {
         });
     }
 
-    /// Phase 5: solid where s = 0, fluid where a particle is, air elsewhere.
+    /// Phase 5: solid where s = 0, fluid where a particle is (cells the
+    /// splatting marked), air elsewhere.
     fn mark(&mut self) {
         let s = &mut *self;
-        let g = s.g;
         s.counters.time(4, || {
-            for (k, &o) in s.kind.iter_mut().zip(&s.s) {
-                *k = if o == 0.0 { SOLID } else { AIR };
-            }
-            for p in &s.x {
-                let c = cell_of(&g, *p);
-                if s.kind[c] == AIR {
-                    s.kind[c] = FLUID;
-                }
-            }
-            for (f, &k) in s.fluid.iter_mut().zip(&s.kind) {
-                *f = k == FLUID;
-            }
+            s.kind
+                .par_iter_mut()
+                .zip(s.fluid.par_iter_mut())
+                .zip(s.s.par_iter())
+                .with_min_len(4096)
+                .for_each(|((k, f), &o)| {
+                    *k = match (o == 0.0, *f) {
+                        (true, _) => SOLID,
+                        (false, true) => FLUID,
+                        (false, false) => AIR,
+                    };
+                    *f = *k == FLUID;
+                });
         });
     }
 
@@ -905,20 +910,19 @@ impl FlipSolver {
         let s = &mut *self;
         let (x, v, p) = (&s.x, &s.v, &s.cell_pressure);
         let (bad, vmax) = s.counters.time(7, || {
-            let bad = x
-                .iter()
-                .position(|x| !x.is_finite())
+            // In parallel whether all are finite; only then, serially, which is first.
+            fn first_bad<T: Sync>(a: &[T], finite: impl Fn(&T) -> bool + Sync) -> Option<usize> {
+                let all = a.par_chunks(MIN_CHUNK).all(|c| c.iter().all(&finite));
+                if all {
+                    None
+                } else {
+                    a.iter().position(|e| !finite(e))
+                }
+            }
+            let bad = first_bad(x, |x| x.is_finite())
                 .map(|i| ("position", "particle", i))
-                .or_else(|| {
-                    v.iter()
-                        .position(|v| !v.is_finite())
-                        .map(|i| ("velocity", "particle", i))
-                })
-                .or_else(|| {
-                    p.iter()
-                        .position(|p| !p.is_finite())
-                        .map(|c| ("pressure", "cell", c))
-                });
+                .or_else(|| first_bad(v, |v| v.is_finite()).map(|i| ("velocity", "particle", i)))
+                .or_else(|| first_bad(p, |p| p.is_finite()).map(|c| ("pressure", "cell", c)));
             let vmax = v
                 .par_iter()
                 .with_min_len(MIN_CHUNK)
@@ -946,11 +950,12 @@ impl FlipSolver {
 }
 
 /// Splatting sums, (Σ w·v, Σ w) of the u and v faces and Σ w/n₀ of the cell
-/// centres, or a band's rows of them.
+/// centres, and whether a cell holds a particle; or a band's rows of them.
 struct Splat<'a> {
     u: &'a mut [[f32; 2]],
     w: &'a mut [[f32; 2]],
     n: &'a mut [f32],
+    held: &'a mut [bool],
 }
 
 /// `a` cut at the index ranges `spans` (increasing, disjoint): one slice each.
@@ -982,6 +987,7 @@ fn splat_bands(
     acc.u.fill([0.0; 2]);
     acc.w.fill([0.0; 2]);
     acc.n.fill(0.0);
+    acc.held.fill(false);
     // Rows spanned by the stencils (u and cell stencils share their lowest row,
     // v stencils their highest); NaN positions map to row 0, as in `stencil`.
     let row = |fy: f32| (fy as usize).min(g.rows - 2);
@@ -1001,17 +1007,21 @@ fn splat_bands(
     for parity in 0..2 {
         let (own, rows): (Vec<_>, Vec<_>) = spans.iter().skip(parity).step_by(2).cloned().unzip();
         if rows.windows(2).all(|w| w[0].1 <= w[1].0) {
-            let (u, w, n) = (cut(acc.u, &rows), cut(acc.w, &rows), cut(acc.n, &rows));
+            let (u, w) = (cut(acc.u, &rows), cut(acc.w, &rows));
+            let (n, held) = (cut(acc.n, &rows), cut(acc.held, &rows));
             own.into_par_iter()
                 .zip(rows)
-                .zip(u.into_par_iter().zip(w).zip(n))
-                .for_each(|((own, (base, _)), ((u, w), n))| f(Splat { u, w, n }, own, base));
+                .zip(u.into_par_iter().zip(w).zip(n.into_par_iter().zip(held)))
+                .for_each(|((own, (base, _)), ((u, w), (n, held)))| {
+                    f(Splat { u, w, n, held }, own, base)
+                });
         } else {
             for own in own {
                 let view = Splat {
                     u: &mut *acc.u,
                     w: &mut *acc.w,
                     n: &mut *acc.n,
+                    held: &mut *acc.held,
                 };
                 f(view, own, 0);
             }

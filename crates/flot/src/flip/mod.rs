@@ -36,7 +36,7 @@ use crate::lanes::for_each_band;
 use crate::neighbours::{Band, CellGrid, gather};
 use crate::scene::{Domain, Scene, SolverConfig};
 use crate::sim::{ParticleView, PointForce, Solver};
-use glam::Vec2;
+use glam::{Vec2, Vec4};
 use rayon::prelude::*;
 
 const PHASES: &[&str] = &[
@@ -174,9 +174,9 @@ pub struct FlipSolver {
     x_scale: f64,
     cell_pressure: Vec<f32>,
     /// Gather records of the grid-to-particle transfer (see there).
-    rec_u: Vec<[f32; 3]>,
-    rec_w: Vec<[f32; 3]>,
-    rec_c: Vec<[f32; 3]>,
+    rec_u: Vec<Vec4>,
+    rec_w: Vec<Vec4>,
+    rec_c: Vec<Vec4>,
     poisson: Poisson,
     obstacles: Vec<Obstacle>,
     /// Drag targets of the obstacles for the next step ([`Solver::move_obstacle`]).
@@ -801,11 +801,11 @@ impl FlipSolver {
         s.pressure.resize(n, 0.0);
         let offsets = [0, 1, st, st + 1];
         s.counters.time(6, || {
-            // One record per stencil point, so that the gather reads one 12-byte
-            // entry instead of five arrays: faces (valid·v, valid·Δv, valid),
-            // cells (n_c/n₀, open·p, open).
+            // One record per stencil point, so that the gather reads one aligned
+            // 16-byte entry (one SIMD load) instead of five arrays: faces
+            // (valid·v, valid·Δv, valid, 0), cells (n_c/n₀, open·p, open, 0).
             let kind = &s.kind;
-            let faces = |f: &[f32], prev: &[f32], other: usize, out: &mut Vec<[f32; 3]>| {
+            let faces = |f: &[f32], prev: &[f32], other: usize, out: &mut Vec<Vec4>| {
                 out.clear();
                 out.par_extend((0..f.len()).into_par_iter().with_min_len(4096).map(|c| {
                     // A face counts if it touches fluid or is a wall's normal
@@ -818,9 +818,9 @@ impl FlipSolver {
                     let b = c.checked_sub(other).map_or(SOLID, |b| kind[b]);
                     let valid = !((a == AIR && b == AIR) || (a == SOLID && b == SOLID));
                     if valid {
-                        [f[c], f[c] - prev[c], 1.0]
+                        Vec4::new(f[c], f[c] - prev[c], 1.0, 0.0)
                     } else {
-                        [0.0; 3]
+                        Vec4::ZERO
                     }
                 }));
             };
@@ -833,20 +833,18 @@ impl FlipSolver {
                     .zip(s.cell_pressure.par_iter())
                     .zip(s.s.par_iter())
                     .with_min_len(4096)
-                    .map(|((&c, &p), &o)| [c, o * p, o]),
+                    .map(|((&c, &p), &o)| Vec4::new(c, o * p, o, 0.0)),
             );
             let (ru, rw, rc) = (&s.rec_u, &s.rec_w, &s.rec_c);
-            let sum = |rec: &[[f32; 3]], k: usize, wt: [f32; 4]| {
-                let mut acc = [0.0f32; 3];
+            let sum = |rec: &[Vec4], k: usize, wt: [f32; 4]| {
+                let mut acc = Vec4::ZERO;
                 for (o, wk) in offsets.into_iter().zip(wt) {
-                    let r = rec[k + o];
-                    acc[0] += wk * r[0];
-                    acc[1] += wk * r[1];
-                    acc[2] += wk * r[2];
+                    acc += wk * rec[k + o];
                 }
                 acc
             };
-            let blend = |vel: f32, [pic, dv, sw]: [f32; 3]| {
+            let blend = |vel: f32, r: Vec4| {
+                let (pic, dv, sw) = (r.x, r.y, r.z);
                 if sw > 0.0 {
                     let inv = 1.0 / sw;
                     (1.0 - ratio) * pic * inv + ratio * (vel + dv * inv)
@@ -858,8 +856,9 @@ impl FlipSolver {
             // (Jiang et al. 2015, sec. 5.3, the gradient form for multilinear
             // weights; subtracting v keeps C exact where faces are missing).
             let inv_h = g.inv_h;
-            let apic_row = |rec: &[[f32; 3]], k: usize, wt: [f32; 4], t: Vec2| {
-                let [pic, _, sw] = sum(rec, k, wt);
+            let apic_row = |rec: &[Vec4], k: usize, wt: [f32; 4], t: Vec2| {
+                let r = sum(rec, k, wt);
+                let (pic, sw) = (r.x, r.z);
                 if sw <= 0.0 {
                     return None;
                 }
@@ -867,7 +866,7 @@ impl FlipSolver {
                 let mut c = Vec2::ZERO;
                 for (o, gw) in offsets.into_iter().zip(weight_gradients(t)) {
                     let r = rec[k + o];
-                    c += gw * (r[2] * (r[0] - v));
+                    c += gw * (r.z * (r.x - v));
                 }
                 Some((v, c * inv_h))
             };
@@ -894,7 +893,8 @@ impl FlipSolver {
                         vel.y = blend(vel.y, sum(rw, k, wt));
                     }
                     let (k, wt) = stencil(&g, cc.0, cc.1);
-                    let [nc, sp, so] = sum(rc, k, wt);
+                    let r = sum(rc, k, wt);
+                    let (nc, sp, so) = (r.x, r.y, r.z);
                     *rho = nc * rho0;
                     *pr = if so > 0.0 { sp / so } else { 0.0 };
                 });

@@ -734,13 +734,17 @@ impl FlipSolver {
                 let r = scale / s.x_scale;
                 s.xp.par_iter_mut().with_min_len(4096).for_each(|x| *x *= r);
             }
-            for ((t, &c), &f) in s.target.iter_mut().zip(&s.count).zip(&s.fluid) {
-                *t = if f && k > 0.0 {
-                    k * (c - 1.0).max(0.0) * g.h
-                } else {
-                    0.0
-                };
-            }
+            s.target
+                .par_iter_mut()
+                .zip(s.count.par_iter().zip(s.fluid.par_iter()))
+                .with_min_len(4096)
+                .for_each(|(t, (&c, &f))| {
+                    *t = if f && k > 0.0 {
+                        k * (c - 1.0).max(0.0) * g.h
+                    } else {
+                        0.0
+                    };
+                });
             // A plain comparison (no NaN rule, unlike f32::max) vectorises; a NaN
             // velocity is caught by the checks.
             let umax =
@@ -764,9 +768,11 @@ impl FlipSolver {
             s.x_scale = scale;
             s.iterations = st.iterations;
             let inv = (1.0 / scale) as f32;
-            for (p, &x) in s.cell_pressure.iter_mut().zip(&s.xp) {
-                *p = x as f32 * inv;
-            }
+            s.cell_pressure
+                .par_iter_mut()
+                .zip(s.xp.par_iter())
+                .with_min_len(4096)
+                .for_each(|(p, &x)| *p = x as f32 * inv);
             let (u, w, fluid, target) = (&s.u, &s.w, &s.fluid, &s.target);
             let m = (1..=g.ny)
                 .into_par_iter()
@@ -996,10 +1002,14 @@ fn splat_bands(
     acc: Splat<'_>,
     f: impl Fn(Splat<'_>, std::ops::Range<usize>, usize) + Sync,
 ) {
-    acc.u.fill([0.0; 2]);
-    acc.w.fill([0.0; 2]);
-    acc.n.fill(0.0);
-    acc.held.fill(false);
+    acc.u
+        .par_iter_mut()
+        .zip(acc.w.par_iter_mut())
+        .zip(acc.n.par_iter_mut().zip(acc.held.par_iter_mut()))
+        .with_min_len(4096)
+        .for_each(|((u, w), (n, held))| {
+            (*u, *w, *n, *held) = ([0.0; 2], [0.0; 2], 0.0, false);
+        });
     // Rows spanned by the stencils (u and cell stencils share their lowest row,
     // v stencils their highest); NaN positions map to row 0, as in `stencil`.
     let row = |fy: f32| (fy as usize).min(g.rows - 2);

@@ -395,15 +395,26 @@ impl Poisson {
     fn cg(&mut self, g: &Geom, x: &mut [f64], tol: f64, max_iter: u32) -> SolveStats {
         // r = b − A x (x is the warm start).
         self.matvec(g, x);
-        for ((r, b), q) in self.r.iter_mut().zip(&self.b).zip(&self.q) {
-            *r = b - q;
-        }
+        let rmax = self
+            .r
+            .par_iter_mut()
+            .zip(self.b.par_iter().zip(self.q.par_iter()))
+            .with_min_len(4096)
+            .map(|(r, (b, q))| {
+                *r = b - q;
+                r.abs()
+            })
+            .reduce(|| 0.0, f64::max);
         let mut stats = SolveStats::default();
-        if max_abs(&self.r) == 0.0 {
+        if rmax == 0.0 {
             return stats;
         }
         let mut sigma = self.precondition(g);
-        self.d.copy_from_slice(&self.z);
+        self.d
+            .par_iter_mut()
+            .zip(self.z.par_iter())
+            .with_min_len(4096)
+            .for_each(|(d, z)| *d = *z);
         while stats.iterations < max_iter {
             let dq = self.matvec_d(g);
             stats.iterations += 1;
@@ -682,10 +693,6 @@ fn stencil_rows(
                 + ays[i] * xs[i];
         }
     }
-}
-
-fn max_abs(a: &[f64]) -> f64 {
-    a.iter().fold(0.0, |m, v| m.max(v.abs()))
 }
 
 /// Subtracts the mean of `x` over the interior cells c with `unknown(c)`.

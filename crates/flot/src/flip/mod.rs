@@ -33,10 +33,10 @@ use crate::error::{SceneError, SimError};
 use crate::grid::pressure::{Poisson, apply_gradient, flux};
 use crate::grid::{Geom, GridView, Obstacle, ObstacleShape, set_drag_target};
 use crate::lanes::for_each_band;
-use crate::neighbours::{CellGrid, gather};
+use crate::neighbours::{Band, CellGrid};
 use crate::scene::{Domain, Scene, SolverConfig};
 use crate::sim::{ParticleView, PointForce, Solver};
-use glam::Vec2;
+use glam::{Vec2, Vec4};
 use rayon::prelude::*;
 
 const PHASES: &[&str] = &[
@@ -52,6 +52,11 @@ const PHASES: &[&str] = &[
 
 /// Cell rows per band of the separation pass (see [`CellGrid::bands`]).
 const BAND_ROWS: usize = 4;
+
+/// Cell rows of the separation grid per band of the splatting (about five
+/// MAC rows): particles move less than a band between the sort and the
+/// splat, so bands two apart write disjoint rows.
+const SPLAT_ROWS: usize = 12;
 
 /// Minimum particles per rayon task.
 const MIN_CHUNK: usize = 1024;
@@ -153,10 +158,13 @@ pub struct FlipSolver {
     /// Splatting sums (Σ w·v, Σ w) of the u and v faces.
     acc_u: Vec<[f32; 2]>,
     acc_w: Vec<[f32; 2]>,
+    /// Particle bands of the splatting (rows of the separation grid).
+    bands: Vec<Band>,
     /// Open fraction per cell: 0 in walls and obstacles.
     s: Vec<f32>,
     solid_vel: Vec<Vec2>,
     kind: Vec<u8>,
+    /// Open cells holding a particle (the splatting marks the cells that hold one).
     fluid: Vec<bool>,
     /// Particle density at the cell centres relative to rest, n_c/n₀ (bilinear weights).
     count: Vec<f32>,
@@ -166,9 +174,9 @@ pub struct FlipSolver {
     x_scale: f64,
     cell_pressure: Vec<f32>,
     /// Gather records of the grid-to-particle transfer (see there).
-    rec_u: Vec<[f32; 3]>,
-    rec_w: Vec<[f32; 3]>,
-    rec_c: Vec<[f32; 3]>,
+    rec_u: Vec<Vec4>,
+    rec_w: Vec<Vec4>,
+    rec_c: Vec<Vec4>,
     poisson: Poisson,
     obstacles: Vec<Obstacle>,
     /// Drag targets of the obstacles for the next step ([`Solver::move_obstacle`]).
@@ -258,6 +266,7 @@ impl FlipSolver {
             w_prev: zeros.clone(),
             acc_u: vec![[0.0; 2]; len],
             acc_w: vec![[0.0; 2]; len],
+            bands: Vec::new(),
             s: vec![1.0; len],
             solid_vel: vec![Vec2::ZERO; len],
             kind: vec![AIR; len],
@@ -601,38 +610,49 @@ impl FlipSolver {
     /// `transferVelocities(toGrid)`): face velocity = Σ wᵢvᵢ / Σ wᵢ with bilinear
     /// weights wᵢ; faces beside a solid take the solid's velocity. Particle counts
     /// at the cell centres (same weights) give the density of the drift
-    /// compensation. Sequential: a fixed order of additions, deterministic.
+    /// compensation. Splatted in row bands ([`splat_bands`]): a fixed order of
+    /// additions, deterministic for any thread count.
     fn particles_to_grid(&mut self) {
         let s = &mut *self;
         let g = s.g;
         s.counters.time(3, || {
-            s.acc_u.fill([0.0; 2]);
-            s.acc_w.fill([0.0; 2]);
-            s.count.fill(0.0);
             let st = g.stride;
             let inv_n0 = 1.0 / s.rest_count;
             let h = g.h;
-            for ((p, vel), [cx, cy]) in s.x.iter().zip(&s.v).zip(&s.affine) {
-                let [cu, cv, cc] = coords(&g, *p);
-                // APIC (Jiang et al. 2015, eq. 6): each face gets v + C·(x_f − x_p);
-                // C is zero without APIC.
-                let (k, w, t) = stencil_t(&g, cu.0, cu.1);
-                for ((o, wk), d) in [0, 1, st, st + 1].into_iter().zip(w).zip(offsets_from(t)) {
-                    let a = &mut s.acc_u[k + o];
-                    a[0] += wk * (vel.x + h * cx.dot(d));
-                    a[1] += wk;
+            s.cells.bands_into(SPLAT_ROWS, &mut s.bands);
+            let (x, v, affine) = (&s.x, &s.v, &s.affine);
+            let acc = Splat {
+                u: &mut s.acc_u,
+                w: &mut s.acc_w,
+                n: &mut s.count,
+                held: &mut s.fluid,
+            };
+            splat_bands(&g, &s.bands, x, acc, |acc, own, base| {
+                for i in own {
+                    let (p, vel, [cx, cy]) = (x[i], v[i], affine[i]);
+                    let [cu, cv, cc] = coords(&g, p);
+                    // APIC (Jiang et al. 2015, eq. 6): each face gets v + C·(x_f − x_p);
+                    // C is zero without APIC.
+                    let (k, w, t) = stencil_t(&g, cu.0, cu.1);
+                    for ((o, wk), d) in [0, 1, st, st + 1].into_iter().zip(w).zip(offsets_from(t)) {
+                        let a = &mut acc.u[k + o - base];
+                        a[0] += wk * (vel.x + h * cx.dot(d));
+                        a[1] += wk;
+                    }
+                    let (k, w, t) = stencil_t(&g, cv.0, cv.1);
+                    for ((o, wk), d) in [0, 1, st, st + 1].into_iter().zip(w).zip(offsets_from(t)) {
+                        let a = &mut acc.w[k + o - base];
+                        a[0] += wk * (vel.y + h * cy.dot(d));
+                        a[1] += wk;
+                    }
+                    let (k, w) = stencil(&g, cc.0, cc.1);
+                    for (o, wk) in [0, 1, st, st + 1].into_iter().zip(w) {
+                        acc.n[k + o - base] += wk * inv_n0;
+                    }
+                    // The cell that holds p is one of the cell stencil's rows.
+                    acc.held[cell_of(&g, p) - base] = true;
                 }
-                let (k, w, t) = stencil_t(&g, cv.0, cv.1);
-                for ((o, wk), d) in [0, 1, st, st + 1].into_iter().zip(w).zip(offsets_from(t)) {
-                    let a = &mut s.acc_w[k + o];
-                    a[0] += wk * (vel.y + h * cy.dot(d));
-                    a[1] += wk;
-                }
-                let (k, w) = stencil(&g, cc.0, cc.1);
-                for (o, wk) in [0, 1, st, st + 1].into_iter().zip(w) {
-                    s.count[k + o] += wk * inv_n0;
-                }
-            }
+            });
             // `prev` keeps the particles' average even on faces beside a solid, so
             // that the FLIP increment includes the wall's correction of the normal
             // velocity (otherwise particles beside the floor keep falling).
@@ -646,7 +666,7 @@ impl FlipSolver {
                     .zip(prev.par_chunks_mut(st))
                     .zip(acc.par_chunks(st))
                     .enumerate()
-                    .for_each(|(j, ((fr, pr), wr))| {
+                    .for_each(|(j, ((fr, pr), ar))| {
                         for i in 0..st {
                             let c = j * st + i;
                             let b = c.checked_sub(other);
@@ -660,7 +680,7 @@ impl FlipSolver {
                                 (false, true) => Some(b.map_or(0.0, |b| pick(sv[b]))),
                                 (false, false) => None,
                             };
-                            let [sum, weight] = wr[i];
+                            let [sum, weight] = ar[i];
                             let mean = if weight > 0.0 {
                                 Some(sum / weight)
                             } else {
@@ -676,23 +696,24 @@ impl FlipSolver {
         });
     }
 
-    /// Phase 5: solid where s = 0, fluid where a particle is, air elsewhere.
+    /// Phase 5: solid where s = 0, fluid where a particle is (cells the
+    /// splatting marked), air elsewhere.
     fn mark(&mut self) {
         let s = &mut *self;
-        let g = s.g;
         s.counters.time(4, || {
-            for (k, &o) in s.kind.iter_mut().zip(&s.s) {
-                *k = if o == 0.0 { SOLID } else { AIR };
-            }
-            for p in &s.x {
-                let c = cell_of(&g, *p);
-                if s.kind[c] == AIR {
-                    s.kind[c] = FLUID;
-                }
-            }
-            for (f, &k) in s.fluid.iter_mut().zip(&s.kind) {
-                *f = k == FLUID;
-            }
+            s.kind
+                .par_iter_mut()
+                .zip(s.fluid.par_iter_mut())
+                .zip(s.s.par_iter())
+                .with_min_len(4096)
+                .for_each(|((k, f), &o)| {
+                    *k = match (o == 0.0, *f) {
+                        (true, _) => SOLID,
+                        (false, true) => FLUID,
+                        (false, false) => AIR,
+                    };
+                    *f = *k == FLUID;
+                });
         });
     }
 
@@ -713,13 +734,17 @@ impl FlipSolver {
                 let r = scale / s.x_scale;
                 s.xp.par_iter_mut().with_min_len(4096).for_each(|x| *x *= r);
             }
-            for ((t, &c), &f) in s.target.iter_mut().zip(&s.count).zip(&s.fluid) {
-                *t = if f && k > 0.0 {
-                    k * (c - 1.0).max(0.0) * g.h
-                } else {
-                    0.0
-                };
-            }
+            s.target
+                .par_iter_mut()
+                .zip(s.count.par_iter().zip(s.fluid.par_iter()))
+                .with_min_len(4096)
+                .for_each(|(t, (&c, &f))| {
+                    *t = if f && k > 0.0 {
+                        k * (c - 1.0).max(0.0) * g.h
+                    } else {
+                        0.0
+                    };
+                });
             // A plain comparison (no NaN rule, unlike f32::max) vectorises; a NaN
             // velocity is caught by the checks.
             let umax =
@@ -743,9 +768,11 @@ impl FlipSolver {
             s.x_scale = scale;
             s.iterations = st.iterations;
             let inv = (1.0 / scale) as f32;
-            for (p, &x) in s.cell_pressure.iter_mut().zip(&s.xp) {
-                *p = x as f32 * inv;
-            }
+            s.cell_pressure
+                .par_iter_mut()
+                .zip(s.xp.par_iter())
+                .with_min_len(4096)
+                .for_each(|(p, &x)| *p = x as f32 * inv);
             let (u, w, fluid, target) = (&s.u, &s.w, &s.fluid, &s.target);
             let m = (1..=g.ny)
                 .into_par_iter()
@@ -780,11 +807,11 @@ impl FlipSolver {
         s.pressure.resize(n, 0.0);
         let offsets = [0, 1, st, st + 1];
         s.counters.time(6, || {
-            // One record per stencil point, so that the gather reads one 12-byte
-            // entry instead of five arrays: faces (valid·v, valid·Δv, valid),
-            // cells (n_c/n₀, open·p, open).
+            // One record per stencil point, so that the gather reads one aligned
+            // 16-byte entry (one SIMD load) instead of five arrays: faces
+            // (valid·v, valid·Δv, valid, 0), cells (n_c/n₀, open·p, open, 0).
             let kind = &s.kind;
-            let faces = |f: &[f32], prev: &[f32], other: usize, out: &mut Vec<[f32; 3]>| {
+            let faces = |f: &[f32], prev: &[f32], other: usize, out: &mut Vec<Vec4>| {
                 out.clear();
                 out.par_extend((0..f.len()).into_par_iter().with_min_len(4096).map(|c| {
                     // A face counts if it touches fluid or is a wall's normal
@@ -797,9 +824,9 @@ impl FlipSolver {
                     let b = c.checked_sub(other).map_or(SOLID, |b| kind[b]);
                     let valid = !((a == AIR && b == AIR) || (a == SOLID && b == SOLID));
                     if valid {
-                        [f[c], f[c] - prev[c], 1.0]
+                        Vec4::new(f[c], f[c] - prev[c], 1.0, 0.0)
                     } else {
-                        [0.0; 3]
+                        Vec4::ZERO
                     }
                 }));
             };
@@ -812,20 +839,18 @@ impl FlipSolver {
                     .zip(s.cell_pressure.par_iter())
                     .zip(s.s.par_iter())
                     .with_min_len(4096)
-                    .map(|((&c, &p), &o)| [c, o * p, o]),
+                    .map(|((&c, &p), &o)| Vec4::new(c, o * p, o, 0.0)),
             );
             let (ru, rw, rc) = (&s.rec_u, &s.rec_w, &s.rec_c);
-            let sum = |rec: &[[f32; 3]], k: usize, wt: [f32; 4]| {
-                let mut acc = [0.0f32; 3];
+            let sum = |rec: &[Vec4], k: usize, wt: [f32; 4]| {
+                let mut acc = Vec4::ZERO;
                 for (o, wk) in offsets.into_iter().zip(wt) {
-                    let r = rec[k + o];
-                    acc[0] += wk * r[0];
-                    acc[1] += wk * r[1];
-                    acc[2] += wk * r[2];
+                    acc += wk * rec[k + o];
                 }
                 acc
             };
-            let blend = |vel: f32, [pic, dv, sw]: [f32; 3]| {
+            let blend = |vel: f32, r: Vec4| {
+                let (pic, dv, sw) = (r.x, r.y, r.z);
                 if sw > 0.0 {
                     let inv = 1.0 / sw;
                     (1.0 - ratio) * pic * inv + ratio * (vel + dv * inv)
@@ -837,8 +862,9 @@ impl FlipSolver {
             // (Jiang et al. 2015, sec. 5.3, the gradient form for multilinear
             // weights; subtracting v keeps C exact where faces are missing).
             let inv_h = g.inv_h;
-            let apic_row = |rec: &[[f32; 3]], k: usize, wt: [f32; 4], t: Vec2| {
-                let [pic, _, sw] = sum(rec, k, wt);
+            let apic_row = |rec: &[Vec4], k: usize, wt: [f32; 4], t: Vec2| {
+                let r = sum(rec, k, wt);
+                let (pic, sw) = (r.x, r.z);
                 if sw <= 0.0 {
                     return None;
                 }
@@ -846,7 +872,7 @@ impl FlipSolver {
                 let mut c = Vec2::ZERO;
                 for (o, gw) in offsets.into_iter().zip(weight_gradients(t)) {
                     let r = rec[k + o];
-                    c += gw * (r[2] * (r[0] - v));
+                    c += gw * (r.z * (r.x - v));
                 }
                 Some((v, c * inv_h))
             };
@@ -873,7 +899,8 @@ impl FlipSolver {
                         vel.y = blend(vel.y, sum(rw, k, wt));
                     }
                     let (k, wt) = stencil(&g, cc.0, cc.1);
-                    let [nc, sp, so] = sum(rc, k, wt);
+                    let r = sum(rc, k, wt);
+                    let (nc, sp, so) = (r.x, r.y, r.z);
                     *rho = nc * rho0;
                     *pr = if so > 0.0 { sp / so } else { 0.0 };
                 });
@@ -889,20 +916,19 @@ impl FlipSolver {
         let s = &mut *self;
         let (x, v, p) = (&s.x, &s.v, &s.cell_pressure);
         let (bad, vmax) = s.counters.time(7, || {
-            let bad = x
-                .iter()
-                .position(|x| !x.is_finite())
+            // In parallel whether all are finite; only then, serially, which is first.
+            fn first_bad<T: Sync>(a: &[T], finite: impl Fn(&T) -> bool + Sync) -> Option<usize> {
+                let all = a.par_chunks(MIN_CHUNK).all(|c| c.iter().all(&finite));
+                if all {
+                    None
+                } else {
+                    a.iter().position(|e| !finite(e))
+                }
+            }
+            let bad = first_bad(x, |x| x.is_finite())
                 .map(|i| ("position", "particle", i))
-                .or_else(|| {
-                    v.iter()
-                        .position(|v| !v.is_finite())
-                        .map(|i| ("velocity", "particle", i))
-                })
-                .or_else(|| {
-                    p.iter()
-                        .position(|p| !p.is_finite())
-                        .map(|c| ("pressure", "cell", c))
-                });
+                .or_else(|| first_bad(v, |v| v.is_finite()).map(|i| ("velocity", "particle", i)))
+                .or_else(|| first_bad(p, |p| p.is_finite()).map(|c| ("pressure", "cell", c)));
             let vmax = v
                 .par_iter()
                 .with_min_len(MIN_CHUNK)
@@ -926,6 +952,102 @@ impl FlipSolver {
     /// Whether a point is inside a wall-free, obstacle-free part of the domain.
     fn open_at(&self, p: Vec2) -> bool {
         self.s[cell_of(&self.g, p)] > 0.0
+    }
+}
+
+/// `dst[k] = src[order[k]]`, in parallel chunks.
+fn gather<T: Copy + Default + Send + Sync>(src: &[T], order: &[u32], dst: &mut Vec<T>) {
+    dst.resize(order.len(), T::default());
+    dst.par_chunks_mut(MIN_CHUNK)
+        .zip(order.par_chunks(MIN_CHUNK))
+        .for_each(|(d, o)| {
+            for (d, &i) in d.iter_mut().zip(o) {
+                *d = src[i as usize];
+            }
+        });
+}
+
+/// Splatting sums, (Σ w·v, Σ w) of the u and v faces and Σ w/n₀ of the cell
+/// centres, and whether a cell holds a particle; or a band's rows of them.
+struct Splat<'a> {
+    u: &'a mut [[f32; 2]],
+    w: &'a mut [[f32; 2]],
+    n: &'a mut [f32],
+    held: &'a mut [bool],
+}
+
+/// `a` cut at the index ranges `spans` (increasing, disjoint): one slice each.
+fn cut<'a, T>(mut a: &'a mut [T], spans: &[(usize, usize)]) -> Vec<&'a mut [T]> {
+    let mut at = 0;
+    spans
+        .iter()
+        .map(|&(start, end)| {
+            let (view, tail) = std::mem::take(&mut a)[start - at..].split_at_mut(end - start);
+            (a, at) = (tail, end);
+            view
+        })
+        .collect()
+}
+
+/// Zeroes `acc` and runs `f(view, own, base)` for every non-empty particle
+/// band, where `view` is `acc` from padded index `base` on, covering every row
+/// the bilinear stencils of the particles `own` touch. Even bands run in
+/// parallel, then odd ones, when same-parity views are disjoint (otherwise
+/// that parity runs band after band): either way each entry receives its
+/// additions in the same order, whatever the thread count.
+fn splat_bands(
+    g: &Geom,
+    bands: &[Band],
+    x: &[Vec2],
+    acc: Splat<'_>,
+    f: impl Fn(Splat<'_>, std::ops::Range<usize>, usize) + Sync,
+) {
+    acc.u
+        .par_iter_mut()
+        .zip(acc.w.par_iter_mut())
+        .zip(acc.n.par_iter_mut().zip(acc.held.par_iter_mut()))
+        .with_min_len(4096)
+        .for_each(|((u, w), (n, held))| {
+            (*u, *w, *n, *held) = ([0.0; 2], [0.0; 2], 0.0, false);
+        });
+    // Rows spanned by the stencils (u and cell stencils share their lowest row,
+    // v stencils their highest); NaN positions map to row 0, as in `stencil`.
+    let row = |fy: f32| (fy as usize).min(g.rows - 2);
+    let spans: Vec<(std::ops::Range<usize>, (usize, usize))> = bands
+        .par_iter()
+        .filter(|b| !b.own.is_empty())
+        .map(|b| {
+            let (lo, hi) = x[b.own.clone()]
+                .iter()
+                .fold((usize::MAX, 0), |(lo, hi), p| {
+                    let y = p.y * g.inv_h;
+                    (lo.min(row(y + 0.5)), hi.max(row(y + 1.0) + 1))
+                });
+            (b.own.clone(), (lo * g.stride, (hi + 1) * g.stride))
+        })
+        .collect();
+    for parity in 0..2 {
+        let (own, rows): (Vec<_>, Vec<_>) = spans.iter().skip(parity).step_by(2).cloned().unzip();
+        if rows.windows(2).all(|w| w[0].1 <= w[1].0) {
+            let (u, w) = (cut(acc.u, &rows), cut(acc.w, &rows));
+            let (n, held) = (cut(acc.n, &rows), cut(acc.held, &rows));
+            own.into_par_iter()
+                .zip(rows)
+                .zip(u.into_par_iter().zip(w).zip(n.into_par_iter().zip(held)))
+                .for_each(|((own, (base, _)), ((u, w), (n, held)))| {
+                    f(Splat { u, w, n, held }, own, base)
+                });
+        } else {
+            for own in own {
+                let view = Splat {
+                    u: &mut *acc.u,
+                    w: &mut *acc.w,
+                    n: &mut *acc.n,
+                    held: &mut *acc.held,
+                };
+                f(view, own, 0);
+            }
+        }
     }
 }
 

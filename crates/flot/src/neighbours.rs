@@ -469,16 +469,25 @@ mod tests {
                     }
                 }
                 found.sort();
-                // Brute force over the minimum image of every separation.
-                let mut expected: Vec<usize> = (0..points.len())
-                    .filter(|&j| {
-                        let mut d = p - points[j];
-                        d.x -= width * (d.x / width).round();
-                        d.length_squared() < h * h
-                    })
-                    .collect();
-                expected.sort();
-                prop_assert_eq!(&found, &expected, "particle {} at {}", order[i], p);
+                // Brute force over the minimum image of every separation. The
+                // image and the brute force round p − (q − width) and (p − q) + width
+                // differently, so a pair within f32 rounding of the radius may go
+                // either way (harmless: the kernels vanish at r = h).
+                let within = |f: f32| -> Vec<usize> {
+                    (0..points.len())
+                        .filter(|&j| {
+                            let mut d = p - points[j];
+                            d.x -= width * (d.x / width).round();
+                            d.length_squared() < f * h * h
+                        })
+                        .collect()
+                };
+                let (inner, outer) = (within(1.0 - 1e-5), within(1.0 + 1e-5));
+                prop_assert!(
+                    inner.iter().all(|j| found.contains(j)) && found.iter().all(|j| outer.contains(j)),
+                    "particle {} at {}: found {:?}, expected {:?} (up to {:?})",
+                    order[i], p, found, inner, outer
+                );
             }
         }
     }

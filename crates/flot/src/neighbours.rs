@@ -9,7 +9,11 @@
 //! memory access is cache-friendly.
 
 use glam::Vec2;
+use rayon::prelude::*;
 use std::ops::Range;
+
+/// Particles per rayon task in the sort and the gathers.
+const MIN_CHUNK: usize = 1024;
 
 /// Largest number of cells per search radius.
 pub const MAX_REACH: usize = 2;
@@ -86,13 +90,16 @@ impl CellGrid {
         let ncell = self.nx * self.ny;
         self.cell_start.clear();
         self.cell_start.resize(ncell + 1, 0);
-        self.cell_of.clear();
-        self.cell_of.reserve(positions.len());
-        for &p in positions {
+        // Cell of each particle in parallel (the float work), then the counts.
+        let mut cell_of = std::mem::take(&mut self.cell_of);
+        cell_of.clear();
+        cell_of.par_extend(positions.par_iter().with_min_len(MIN_CHUNK).map(|&p| {
             let (cx, cy) = self.coords(p);
-            let c = cy * self.nx + cx;
-            self.cell_of.push(c as u32);
-            self.cell_start[c + 1] += 1;
+            (cy * self.nx + cx) as u32
+        }));
+        self.cell_of = cell_of;
+        for &c in &self.cell_of {
+            self.cell_start[c as usize + 1] += 1;
         }
         for c in 0..ncell {
             self.cell_start[c + 1] += self.cell_start[c];
@@ -304,10 +311,17 @@ pub fn wrap_x(p: Vec2, width: f32) -> Vec2 {
     Vec2::new(if x >= width { 0.0 } else { x }, p.y)
 }
 
-/// Gathers `src` through `order` into `dst` (dst[k] = src[order[k]]).
-pub fn gather<T: Copy>(src: &[T], order: &[u32], dst: &mut Vec<T>) {
-    dst.clear();
-    dst.extend(order.iter().map(|&i| src[i as usize]));
+/// Gathers `src` through `order` into `dst` (dst[k] = src[order[k]]), in
+/// parallel chunks.
+pub fn gather<T: Copy + Default + Send + Sync>(src: &[T], order: &[u32], dst: &mut Vec<T>) {
+    dst.resize(order.len(), T::default());
+    dst.par_chunks_mut(MIN_CHUNK)
+        .zip(order.par_chunks(MIN_CHUNK))
+        .for_each(|(d, o)| {
+            for (d, &i) in d.iter_mut().zip(o) {
+                *d = src[i as usize];
+            }
+        });
 }
 
 #[cfg(test)]

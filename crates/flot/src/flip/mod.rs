@@ -33,7 +33,7 @@ use crate::error::{SceneError, SimError};
 use crate::grid::pressure::{Poisson, apply_gradient, flux};
 use crate::grid::{Geom, GridView, Obstacle, ObstacleShape, set_drag_target};
 use crate::lanes::for_each_band;
-use crate::neighbours::{Band, CellGrid};
+use crate::neighbours::{Band, CellGrid, gather};
 use crate::scene::{Domain, Scene, SolverConfig};
 use crate::sim::{ParticleView, PointForce, Solver};
 use glam::{Vec2, Vec4};
@@ -953,18 +953,6 @@ impl FlipSolver {
     fn open_at(&self, p: Vec2) -> bool {
         self.s[cell_of(&self.g, p)] > 0.0
     }
-}
-
-/// `dst[k] = src[order[k]]`, in parallel chunks.
-fn gather<T: Copy + Default + Send + Sync>(src: &[T], order: &[u32], dst: &mut Vec<T>) {
-    dst.resize(order.len(), T::default());
-    dst.par_chunks_mut(MIN_CHUNK)
-        .zip(order.par_chunks(MIN_CHUNK))
-        .for_each(|(d, o)| {
-            for (d, &i) in d.iter_mut().zip(o) {
-                *d = src[i as usize];
-            }
-        });
 }
 
 /// Splatting sums, (Σ w·v, Σ w) of the u and v faces and Σ w/n₀ of the cell

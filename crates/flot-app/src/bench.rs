@@ -146,14 +146,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let (mut pairs, mut iterations, mut wall) = (0u64, 0u64, 0.0f64);
         let cpu0 = process_cpu_seconds();
         for _ in 0..args.steps {
-            // Only the steps are timed, not the diagnostics read between them.
+            // Only the steps are timed; between them only cheap counters are read
+            // (a full diagnostics read walks every particle and cools the caches).
             let start = Instant::now();
             sim.step()?;
             wall += start.elapsed().as_secs_f64();
             pairs += sim.solver().pairs_last_step();
-            iterations += sim.diagnostics().pressure_iterations;
+            iterations += sim.solver().iterations_last_step();
         }
-        // CPU time spans the loop, the few diagnostics reads included.
+        // CPU time spans the loop, the counter reads included.
         let cpu = cpu0.and_then(|a| Some(process_cpu_seconds()? - a));
         let d = sim.diagnostics();
         let c = sim.solver().counters();

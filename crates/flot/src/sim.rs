@@ -118,6 +118,12 @@ pub trait Solver: Send {
     fn pairs_last_step(&self) -> u64 {
         0
     }
+    /// Pressure-solve iterations of the last step, as in [`Diagnostics`], without
+    /// the passes over every particle that a full diagnostics read takes (a
+    /// benchmark reads it between the steps it times).
+    fn iterations_last_step(&self) -> u64 {
+        self.diagnostics().pressure_iterations
+    }
     /// Replaces the external point forces applied from the next step on.
     fn set_forces(&mut self, forces: &[PointForce]);
     /// Adds fluid in a disc; returns how many particles were added.

@@ -1153,6 +1153,10 @@ impl Solver for FlipSolver {
         &mut self.counters
     }
 
+    fn iterations_last_step(&self) -> u64 {
+        self.iterations as u64
+    }
+
     fn set_forces(&mut self, forces: &[PointForce]) {
         self.forces.clear();
         self.forces.extend_from_slice(forces);

@@ -1047,6 +1047,10 @@ impl Solver for GridSolver {
         &mut self.counters
     }
 
+    fn iterations_last_step(&self) -> u64 {
+        self.iterations as u64
+    }
+
     fn set_forces(&mut self, forces: &[PointForce]) {
         self.forces.clear();
         self.forces.extend_from_slice(forces);

@@ -1065,6 +1065,10 @@ impl Solver for SphSolver {
         &mut self.counters
     }
 
+    fn iterations_last_step(&self) -> u64 {
+        (self.stats.density_iterations + self.stats.divergence_iterations) as u64
+    }
+
     fn pairs_last_step(&self) -> u64 {
         self.pairs
     }

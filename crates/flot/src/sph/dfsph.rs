@@ -71,7 +71,9 @@ enum Target {
 /// e = Δt·Dρ/Dt is O(Δt), so κ is O(1/Δt)).
 #[derive(Debug, Clone, Default)]
 pub(super) struct WarmStart {
+    /// Constant-density solve: Σκᵢ/ρᵢ.
     pub density: Vec<f32>,
+    /// Divergence-free solve: Σκᵢ/ρᵢ·Δt.
     pub divergence: Vec<f32>,
 }
 

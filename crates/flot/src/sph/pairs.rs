@@ -176,13 +176,18 @@ impl PairLists {
         let w0 = k.w(0.0);
         let lanes_index = Pack::from(std::array::from_fn::<f32, { LANES }, _>(|l| l as f32));
         // W, mⱼ∇W (x, y) and the viscous factor of a chunk of neighbours in `o`,
-        // and the mask of real neighbours other than particle `skip`.
+        // and the mask of real neighbours other than particle `skip`; None when
+        // the chunk holds none (common in the outer rows of the stencil), which
+        // skips the kernel.
         let chunk = |xi: Vec2, o: &Lanes, base: usize, valid: Pack, skip: f32| {
             let dx = Pack::splat(xi.x) - lane(&o.x, base);
             let dy = Pack::splat(xi.y) - lane(&o.y, base);
             let r2 = dx * dx + dy * dy;
             let index = Pack::splat(base as f32) + lanes_index;
             let ok = valid & r2.simd_lt(h2) & index.simd_ne(Pack::splat(skip));
+            if ok.to_bitmask() == 0 {
+                return None;
+            }
             // r ≈ 0 (coincident particles) has no direction: W counts, ∇W does not.
             let far = r2_min.simd_lt(r2);
             let inv_r = rsqrt(r2.fast_max(r2_min));
@@ -191,7 +196,7 @@ impl PairLists {
             let w = m * k.w_pack(r);
             let g = far.select(m * k.dw_pack(r) * inv_r, Pack::ZERO);
             let f = g * r2 * recip(r2 + eta2);
-            (ok, w, g * dx, g * dy, f)
+            Some((ok, w, g * dx, g * dy, f))
         };
         self.sums.resize(nblocks, (0.0, 0.0));
         self.blocks
@@ -218,16 +223,16 @@ impl PairLists {
                         (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
                     for r in grid.neighbour_ranges(xi) {
                         for_each_chunk(r, |base, valid| {
-                            let (ok, w, gx, gy, f) = chunk(xi, fl, base, valid, i as f32);
+                            let Some((ok, w, gx, gy, f)) = chunk(xi, fl, base, valid, i as f32)
+                            else {
+                                return;
+                            };
                             // Masked lanes are zero: they add nothing.
                             sw += w;
                             sx += gx;
                             sy += gy;
                             sq += gx * gx + gy * gy;
-                            let bits = ok.to_bitmask();
-                            if bits != 0 {
-                                staging.push(block, base, bits, [gx, gy, w, f]);
-                            }
+                            staging.push(block, base, ok.to_bitmask(), [gx, gy, w, f]);
                         });
                     }
                     staging.flush(block);
@@ -237,7 +242,10 @@ impl PairLists {
                         (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
                     for r in bnd.ranges_near(xi) {
                         for_each_chunk(r, |base, valid| {
-                            let (ok, w, gx, gy, f) = chunk(xi, &bnd.lanes, base, valid, -1.0);
+                            let Some((ok, w, gx, gy, f)) = chunk(xi, &bnd.lanes, base, valid, -1.0)
+                            else {
+                                return;
+                            };
                             bx += gx;
                             by += gy;
                             bw += w;

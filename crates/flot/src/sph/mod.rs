@@ -580,8 +580,14 @@ impl SphSolver {
             std::mem::swap(&mut s.mass, &mut s.scratch_f);
             gather(&s.id, o, &mut s.scratch_u);
             std::mem::swap(&mut s.id, &mut s.scratch_u);
-            // DFSPH's pressure, summed over both solves, is half-made at its sort.
-            for w in [&mut s.warm.density, &mut s.warm.divergence, &mut s.pressure] {
+            // DFSPH's pressure, summed over both solves, is half-made at its sort
+            // (WCSPH computes its pressure after the sort).
+            let dfsph = s.params.method == SphMethod::Dfsph;
+            let pressure = dfsph.then_some(&mut s.pressure);
+            for w in [&mut s.warm.density, &mut s.warm.divergence]
+                .into_iter()
+                .chain(pressure)
+            {
                 if w.len() == o.len() {
                     gather(w, o, &mut s.scratch_f);
                     std::mem::swap(w, &mut s.scratch_f);

@@ -39,7 +39,8 @@ pub(super) struct Pairs<'a> {
 #[derive(Debug, Clone, Default)]
 struct Block {
     first: usize,
-    len: usize,
+    /// Fluid–wall pairs of the block's particles.
+    wall_pairs: u64,
     /// `start[k]..start[k + 1]` index the pairs of particle `first + k`.
     start: Vec<u32>,
     j: Vec<u32>,
@@ -121,10 +122,10 @@ impl Block {
     }
 }
 
-/// Per-particle sums over the (static, zero-velocity) wall particles, with the
-/// same mass weighting as [`Pairs`], and of the gradient over all neighbours.
+/// Per-particle sums, with the same mass weighting as [`Pairs`]: of the
+/// gradient over all neighbours, and over the (static, zero-velocity) walls.
 #[derive(Debug, Clone, Copy, Default)]
-pub(super) struct WallSums {
+pub(super) struct Sums {
     /// Σⱼ mⱼ∇ᵢWᵢⱼ + Σ_b m_b∇ᵢW_ib: with it, a sweep's Σⱼ mⱼ(aᵢ − aⱼ)∇Wᵢⱼ is
     /// aᵢ·(this) − Σⱼ aⱼ mⱼ∇Wᵢⱼ, one gather per pair ([`gather_dot`], [`gather_scale`]).
     pub grad_total: Vec2,
@@ -138,20 +139,20 @@ pub(super) struct WallSums {
 #[derive(Debug, Clone, Default)]
 pub(super) struct PairLists {
     blocks: Vec<Block>,
-    /// Wall sums of each particle.
-    pub walls: Vec<WallSums>,
+    /// Per-particle sums of each particle.
+    pub sums: Vec<Sums>,
     /// Directed fluid pairs (i ≠ j) in the lists.
     pub fluid_pairs: u64,
     /// Fluid–wall pairs.
     pub wall_pairs: u64,
-    /// Per-block partial results of a pass (reused: no allocation per sweep).
-    sums: Vec<(f64, f64)>,
+    /// Per-block partial sums of a sweep (reused: no allocation per sweep).
+    partial: Vec<f64>,
 }
 
 impl PairLists {
     /// Rebuilds the lists of the sorted particles in `fl` (positions and masses)
-    /// through `grid`, and the wall sums through `bnd`, for kernel `k`. Also writes, per particle, the
-    /// summation density ρᵢ = mᵢW(0) + Σⱼ mⱼWᵢⱼ + Σ_b m_bW_ib (Akinci et al. 2012,
+    /// through `grid`, and the per-particle sums (walls through `bnd`), for kernel
+    /// `k`. Also writes, per particle, the summation density ρᵢ = mᵢW(0) + Σⱼ mⱼWᵢⱼ + Σ_b m_bW_ib (Akinci et al. 2012,
     /// eq. 5) and the DFSPH factor αᵢ = ρᵢ / (|Σⱼ mⱼ∇Wᵢⱼ + Σ_b m_b∇W_ib|² +
     /// Σⱼ |mⱼ∇Wᵢⱼ|²) (Bender & Koschier 2017, eq. 11; 0 with no gradient).
     pub fn build<K: Kernel>(
@@ -168,11 +169,10 @@ impl PairLists {
         self.blocks.resize_with(nblocks, Block::default);
         for (b, block) in self.blocks.iter_mut().enumerate() {
             block.first = b * BLOCK;
-            block.len = BLOCK.min(n - block.first);
         }
         density.resize(n, 0.0);
         alpha.resize(n, 0.0);
-        self.walls.resize(n, WallSums::default());
+        self.sums.resize(n, Sums::default());
         let h2 = Pack::splat(k.support() * k.support());
         let r2_min = Pack::splat(1e-12 * k.support() * k.support());
         // Morris et al. (1997)'s η² = 0.01ℓ², ℓ = h/2, as in the WCSPH force pass.
@@ -202,14 +202,12 @@ impl PairLists {
             let f = g * r2 * recip(r2 + eta2);
             Some((ok, w, g * dx, g * dy, f))
         };
-        self.sums.resize(nblocks, (0.0, 0.0));
         self.blocks
             .par_iter_mut()
             .zip(density.par_chunks_mut(BLOCK))
             .zip(alpha.par_chunks_mut(BLOCK))
-            .zip(self.walls.par_chunks_mut(BLOCK))
-            .zip(self.sums.par_iter_mut())
-            .for_each(|((((block, density), alpha), walls), counts)| {
+            .zip(self.sums.par_chunks_mut(BLOCK))
+            .for_each(|(((block, density), alpha), sums)| {
                 block.start.clear();
                 block.j.clear();
                 block.gx.clear();
@@ -220,7 +218,7 @@ impl PairLists {
                 let mut wall_hits = 0u64;
                 let mut staging = Staging::default();
                 let out = density.iter_mut().zip(alpha.iter_mut());
-                for (k, ((rho, a), ws)) in out.zip(walls.iter_mut()).enumerate() {
+                for (k, ((rho, a), ws)) in out.zip(sums.iter_mut()).enumerate() {
                     let i = block.first + k;
                     let xi = Vec2::new(fl.x[i], fl.y[i]);
                     let (mut sx, mut sy, mut sq, mut sw) =
@@ -257,7 +255,7 @@ impl PairLists {
                             wall_hits += ok.to_bitmask().count_ones() as u64;
                         });
                     }
-                    *ws = WallSums {
+                    *ws = Sums {
                         grad_total: Vec2::new(total(bx) + sx, total(by) + sy),
                         w: total(bw),
                         f: total(bf),
@@ -272,20 +270,20 @@ impl PairLists {
                     };
                     *rho = density;
                 }
-                *counts = (block.j.len() as f64, wall_hits as f64);
+                block.wall_pairs = wall_hits;
             });
-        self.fluid_pairs = self.sums.iter().map(|c| c.0 as u64).sum();
-        self.wall_pairs = self.sums.iter().map(|c| c.1 as u64).sum();
+        self.fluid_pairs = self.blocks.iter().map(|b| b.j.len() as u64).sum();
+        self.wall_pairs = self.blocks.iter().map(|b| b.wall_pairs).sum();
     }
 
-    /// `out[i] = f(i, pairs of i, wall sums of i)` for every particle, in parallel.
-    pub fn map<T: Send>(&self, out: &mut [T], f: impl Fn(usize, Pairs<'_>, &WallSums) -> T + Sync) {
+    /// `out[i] = f(i, pairs of i, sums of i)` for every particle, in parallel.
+    pub fn map<T: Send>(&self, out: &mut [T], f: impl Fn(usize, Pairs<'_>, &Sums) -> T + Sync) {
         out.par_chunks_mut(BLOCK)
             .zip(self.blocks.par_iter())
             .for_each(|(out, block)| {
                 for (k, o) in out.iter_mut().enumerate() {
                     let i = block.first + k;
-                    *o = f(i, block.pairs(k), &self.walls[i]);
+                    *o = f(i, block.pairs(k), &self.sums[i]);
                 }
             });
     }
@@ -295,23 +293,24 @@ impl PairLists {
     pub fn map_sum<T: Send>(
         &mut self,
         out: &mut [T],
-        f: impl Fn(usize, Pairs<'_>, &WallSums) -> (T, f64) + Sync,
+        f: impl Fn(usize, Pairs<'_>, &Sums) -> (T, f64) + Sync,
     ) -> f64 {
-        let walls = &self.walls;
+        let sums = &self.sums;
+        self.partial.resize(self.blocks.len(), 0.0);
         out.par_chunks_mut(BLOCK)
             .zip(self.blocks.par_iter())
-            .zip(self.sums.par_iter_mut())
+            .zip(self.partial.par_iter_mut())
             .for_each(|((out, block), sum)| {
                 let mut s = 0.0;
                 for (k, o) in out.iter_mut().enumerate() {
                     let i = block.first + k;
-                    let (v, e) = f(i, block.pairs(k), &walls[i]);
+                    let (v, e) = f(i, block.pairs(k), &sums[i]);
                     *o = v;
                     s += e;
                 }
-                sum.0 = s;
+                *sum = s;
             });
-        self.sums.iter().map(|s| s.0).sum()
+        self.partial.iter().sum()
     }
 }
 

@@ -292,15 +292,13 @@ impl PeriodicImages {
         gather(&self.unsorted_source, &self.order, &mut self.source);
     }
 
-    /// The image index ranges to search around `p`: none unless `p` lies within
-    /// the search radius of the seam.
+    /// The image index ranges to search around `p`: `None` unless `p` lies
+    /// within the search radius of the seam. (`None` rather than empty ranges:
+    /// building and copying five empty ranges for every particle away from the
+    /// seam cost more than the test.)
     #[inline(always)]
-    pub fn ranges_near(&self, p: Vec2) -> [Range<usize>; 2 * MAX_REACH + 1] {
-        if p.x < self.radius || p.x > self.width - self.radius {
-            self.grid.neighbour_ranges(p)
-        } else {
-            std::array::from_fn(|_| 0..0)
-        }
+    pub fn ranges_near(&self, p: Vec2) -> Option<[Range<usize>; 2 * MAX_REACH + 1]> {
+        (p.x < self.radius || p.x > self.width - self.radius).then(|| self.grid.neighbour_ranges(p))
     }
 
     /// Brings x back into [0, width).
@@ -482,7 +480,7 @@ mod tests {
             for (i, &p) in sorted.iter().enumerate() {
                 let mut found = Vec::new();
                 grid.for_each_neighbour(p, &sorted, |j, _| found.push(order[j] as usize));
-                for r in images.ranges_near(p) {
+                for r in images.ranges_near(p).into_iter().flatten() {
                     for k in r {
                         if (p - images.x[k]).length_squared() < h * h {
                             found.push(order[images.source[k] as usize] as usize);

@@ -97,7 +97,7 @@ impl Periodic {
 
     /// The image index ranges near `p` (none away from the seam).
     #[inline(always)]
-    fn ranges_near(&self, p: Vec2) -> [Range<usize>; NEAR] {
+    fn ranges_near(&self, p: Vec2) -> Option<[Range<usize>; NEAR]> {
         self.images.ranges_near(p)
     }
 }
@@ -266,6 +266,9 @@ fn summation_density<K: Kernel>(
     });
     // Σ m_b W_ib over one-sided neighbours `o` (walls, periodic images) in
     // `ranges` of particle i, and how many there were.
+    // Called only where there are ranges: the closure is compiled out of line,
+    // and handing it empty ranges through the stack for every particle was 2 ms
+    // of a 34 ms step at 100k (one thread).
     let one_sided = |i: usize, ranges: [Range<usize>; NEAR], o: &Lanes| {
         let mut acc = Pack::ZERO;
         let mut hits = 0;
@@ -283,8 +286,9 @@ fn summation_density<K: Kernel>(
         .enumerate()
         .with_min_len(MIN_CHUNK)
         .map(|(i, rho)| {
-            let (sum, hits) =
-                one_sided(i, bnd.ranges_near(Vec2::new(fl.x[i], fl.y[i])), &bnd.lanes);
+            let (sum, hits) = bnd
+                .ranges_near(Vec2::new(fl.x[i], fl.y[i]))
+                .map_or((0.0, 0), |r| one_sided(i, r, &bnd.lanes));
             *rho += fl.m[i] * w0 + sum;
             hits
         })
@@ -298,8 +302,9 @@ fn summation_density<K: Kernel>(
             .enumerate()
             .with_min_len(MIN_CHUNK)
             .map(|(i, rho)| {
-                let (sum, hits) =
-                    one_sided(i, per.ranges_near(Vec2::new(fl.x[i], fl.y[i])), &per.lanes);
+                let (sum, hits) = per
+                    .ranges_near(Vec2::new(fl.x[i], fl.y[i]))
+                    .map_or((0.0, 0), |r| one_sided(i, r, &per.lanes));
                 *rho += sum;
                 hits
             })
@@ -309,6 +314,69 @@ fn summation_density<K: Kernel>(
     PairCount {
         fluid: fluid + seam / 2,
         wall,
+    }
+}
+
+/// The force pair term Sᵢⱼ, antisymmetric (Sⱼᵢ = −Sᵢⱼ): aᵢ += mⱼSᵢⱼ, aⱼ −= mᵢSᵢⱼ.
+/// Pressure (Monaghan 1992, eq. 3.3) with Π (eq. 4.1), and Morris et al. (1997,
+/// eq. 8) ν (1/ρᵢ + 1/ρⱼ) (xᵢⱼ·∇Wᵢⱼ)/(r² + η²) vᵢⱼ. Walls are neighbours with zero
+/// velocity, so they take part in the artificial viscosity (as DualSPHysics does:
+/// a numerical wall friction) and in no-slip.
+///
+/// A struct with an always-inlined method rather than a closure: the closure was
+/// compiled out of line, its eight-lane arguments and results passing through
+/// the stack on every chunk.
+struct ForceTerm<'a, K> {
+    k: &'a K,
+    fl: &'a Lanes,
+    h2: Pack,
+    r2_min: Pack,
+    eta2: Pack,
+    half_alpha_c_l: Pack,
+    nu: Pack,
+}
+
+impl<'a, K: Kernel> ForceTerm<'a, K> {
+    fn new(k: &'a K, fl: &'a Lanes, p: &SphParams, alpha: f32) -> Self {
+        let h = k.support();
+        let l = 0.5 * h;
+        ForceTerm {
+            k,
+            fl,
+            h2: Pack::splat(h * h),
+            r2_min: Pack::splat(1e-12 * h * h),
+            eta2: Pack::splat(0.01 * l * l),
+            // Π uses 1/ρ̄ᵢⱼ = 2/(ρᵢ + ρⱼ), taken as ½(1/ρᵢ + 1/ρⱼ): equal to O((Δρ/ρ)²),
+            // below 1e-4 in WCSPH, and it saves a division per pair.
+            half_alpha_c_l: Pack::splat(0.5 * alpha * p.effective_sound_speed() * l),
+            nu: Pack::splat(p.viscosity),
+        }
+    }
+
+    /// (Sᵢⱼ)ₓ, (Sᵢⱼ)ᵧ of fluid particle `i` against the chunk of `o` (the
+    /// neighbours' lanes) at `base`, zero outside the mask `valid` and r < h.
+    #[inline(always)]
+    fn eval(&self, i: usize, base: usize, valid: Pack, o: &Lanes) -> (Pack, Pack) {
+        let fl = self.fl;
+        let dx = Pack::splat(fl.x[i]) - lane(&o.x, base);
+        let dy = Pack::splat(fl.y[i]) - lane(&o.y, base);
+        let r2 = dx * dx + dy * dy;
+        let ok = valid & r2.simd_lt(self.h2) & self.r2_min.simd_lt(r2);
+        // Masked-out lanes (r ≈ 0) may be non-finite; `select` drops them.
+        let inv_r = rsqrt(r2);
+        let g = self.k.dw_pack(r2 * inv_r) * inv_r;
+        let inv_d = recip(r2 + self.eta2);
+        let vx = Pack::splat(fl.vx[i]) - lane(&o.vx, base);
+        let vy = Pack::splat(fl.vy[i]) - lane(&o.vy, base);
+        let irs = Pack::splat(fl.inv_rho[i]) + lane(&o.inv_rho, base);
+        let mu = (vx * dx + vy * dy).fast_min(Pack::ZERO) * inv_d;
+        let coef = g
+            * (Pack::splat(fl.p_over_rho2[i]) + lane(&o.p_over_rho2, base)
+                - self.half_alpha_c_l * mu * irs);
+        let visc = g * self.nu * irs * r2 * inv_d;
+        let sx = ok.select(visc * vx - coef * dx, Pack::ZERO);
+        let sy = ok.select(visc * vy - coef * dy, Pack::ZERO);
+        (sx, sy)
     }
 }
 
@@ -711,7 +779,7 @@ impl SphSolver {
                         }
                     }
                     if let Some(per) = per {
-                        for r in per.ranges_near(xb) {
+                        for r in per.ranges_near(xb).into_iter().flatten() {
                             for m in r {
                                 add(per.images.x[m], per.images.source[m] as usize);
                             }
@@ -744,39 +812,22 @@ impl SphSolver {
         let (grid, bnd, fl) = (&self.grid, &self.boundary, &self.lanes);
         let per = self.periodic.as_ref();
         let p = &self.params;
-        let h = k.support();
-        let l = 0.5 * h;
-        let (h2, r2_min) = (Pack::splat(h * h), Pack::splat(1e-12 * h * h));
-        let eta2 = Pack::splat(0.01 * l * l);
-        // Π uses 1/ρ̄ᵢⱼ = 2/(ρᵢ + ρⱼ), taken as ½(1/ρᵢ + 1/ρⱼ): equal to O((Δρ/ρ)²),
-        // below 1e-4 in WCSPH, and it saves a division per pair.
-        let half_alpha_c_l = Pack::splat(0.5 * alpha * p.effective_sound_speed() * l);
-        let nu = Pack::splat(p.viscosity);
-        // The pair term Sᵢⱼ, antisymmetric (Sⱼᵢ = −Sᵢⱼ): aᵢ += mⱼSᵢⱼ, aⱼ −= mᵢSᵢⱼ.
-        // Pressure (Monaghan 1992, eq. 3.3) with Π (eq. 4.1), and Morris et al. (1997,
-        // eq. 8) ν (1/ρᵢ + 1/ρⱼ) (xᵢⱼ·∇Wᵢⱼ)/(r² + η²) vᵢⱼ. `o` holds the neighbours;
-        // walls are neighbours with zero velocity, so they take part in the artificial
-        // viscosity (as DualSPHysics does: a numerical wall friction) and in no-slip.
-        let pair_term = |i: usize, base: usize, valid: Pack, o: &Lanes| {
-            let dx = Pack::splat(fl.x[i]) - lane(&o.x, base);
-            let dy = Pack::splat(fl.y[i]) - lane(&o.y, base);
-            let r2 = dx * dx + dy * dy;
-            let ok = valid & r2.simd_lt(h2) & r2_min.simd_lt(r2);
-            // Masked-out lanes (r ≈ 0) may be non-finite; `select` drops them.
-            let inv_r = rsqrt(r2);
-            let g = k.dw_pack(r2 * inv_r) * inv_r;
-            let inv_d = recip(r2 + eta2);
-            let vx = Pack::splat(fl.vx[i]) - lane(&o.vx, base);
-            let vy = Pack::splat(fl.vy[i]) - lane(&o.vy, base);
-            let irs = Pack::splat(fl.inv_rho[i]) + lane(&o.inv_rho, base);
-            let mu = (vx * dx + vy * dy).fast_min(Pack::ZERO) * inv_d;
-            let coef = g
-                * (Pack::splat(fl.p_over_rho2[i]) + lane(&o.p_over_rho2, base)
-                    - half_alpha_c_l * mu * irs);
-            let visc = g * nu * irs * r2 * inv_d;
-            let sx = ok.select(visc * vx - coef * dx, Pack::ZERO);
-            let sy = ok.select(visc * vy - coef * dy, Pack::ZERO);
-            (sx, sy)
+        let term = ForceTerm::new(k, fl, p, alpha);
+        let pair_term =
+            |i: usize, base: usize, valid: Pack, o: &Lanes| term.eval(i, base, valid, o);
+        // Σ mⱼSᵢⱼ over one-sided neighbours `o` (walls, periodic images) in `ranges`
+        // of particle i; called only where there are ranges (see `summation_density`).
+        let one_sided = |i: usize, ranges: [Range<usize>; NEAR], o: &Lanes| {
+            let (mut ax, mut ay) = (Pack::ZERO, Pack::ZERO);
+            for r in ranges {
+                for_each_chunk(r, |base, valid| {
+                    let (sx, sy) = pair_term(i, base, valid, o);
+                    let mj = lane(&o.m, base);
+                    ax += mj * sx;
+                    ay += mj * sy;
+                });
+            }
+            Vec2::new(total(ax), total(ay))
         };
         self.accel_x.clear();
         self.accel_x.resize(n, 0.0);
@@ -805,16 +856,10 @@ impl SphSolver {
                     .with_min_len(MIN_CHUNK)
                     .map(|(i, (&ax, &ay))| {
                         let xi = Vec2::new(fl.x[i], fl.y[i]);
-                        let (mut axi, mut ayi) = (Pack::ZERO, Pack::ZERO);
-                        for r in bnd.ranges_near(xi) {
-                            for_each_chunk(r, |base, valid| {
-                                let (sx, sy) = pair_term(i, base, valid, &bnd.lanes);
-                                let mb = lane(&bnd.lanes.m, base);
-                                axi += mb * sx;
-                                ayi += mb * sy;
-                            });
-                        }
-                        Vec2::new(ax + total(axi), ay + total(ayi))
+                        Vec2::new(ax, ay)
+                            + bnd
+                                .ranges_near(xi)
+                                .map_or(Vec2::ZERO, |r| one_sided(i, r, &bnd.lanes))
                     }),
             );
             // Images across a periodic seam: one-sided, as walls, in their own pass.
@@ -824,16 +869,10 @@ impl SphSolver {
                     .enumerate()
                     .with_min_len(MIN_CHUNK)
                     .for_each(|(i, a)| {
-                        let (mut axi, mut ayi) = (Pack::ZERO, Pack::ZERO);
-                        for r in per.ranges_near(Vec2::new(fl.x[i], fl.y[i])) {
-                            for_each_chunk(r, |base, valid| {
-                                let (sx, sy) = pair_term(i, base, valid, &per.lanes);
-                                let mj = lane(&per.lanes.m, base);
-                                axi += mj * sx;
-                                ayi += mj * sy;
-                            });
+                        let xi = Vec2::new(fl.x[i], fl.y[i]);
+                        if let Some(r) = per.ranges_near(xi) {
+                            *a += one_sided(i, r, &per.lanes);
                         }
-                        *a += Vec2::new(total(axi), total(ayi));
                     });
             }
         });

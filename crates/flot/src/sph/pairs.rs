@@ -241,18 +241,23 @@ impl PairLists {
                     block.start.push(block.j.len() as u32);
                     let (mut bx, mut by, mut bw, mut bf) =
                         (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
-                    for r in bnd.ranges_near(xi) {
-                        for_each_chunk(r, |base, valid| {
-                            let Some((ok, w, gx, gy, f)) = chunk(xi, &bnd.lanes, base, valid, -1.0)
-                            else {
-                                return;
-                            };
-                            bx += gx;
-                            by += gy;
-                            bw += w;
-                            bf += f;
-                            wall_hits += ok.to_bitmask().count_ones() as u64;
-                        });
+                    // `if let`, not `flatten`: the flattened iterator moved the
+                    // five ranges through the stack for every particle.
+                    if let Some(ranges) = bnd.ranges_near(xi) {
+                        for r in ranges {
+                            for_each_chunk(r, |base, valid| {
+                                let Some((ok, w, gx, gy, f)) =
+                                    chunk(xi, &bnd.lanes, base, valid, -1.0)
+                                else {
+                                    return;
+                                };
+                                bx += gx;
+                                by += gy;
+                                bw += w;
+                                bf += f;
+                                wall_hits += ok.to_bitmask().count_ones() as u64;
+                            });
+                        }
                     }
                     *ws = Sums {
                         grad_total: Vec2::new(total(bx) + sx, total(by) + sy),

@@ -259,6 +259,25 @@ mod tests {
         check(WendlandC2::new(2.0));
     }
 
+    /// The force loop relies on it: it masks only r ≈ 0 and lanes outside the
+    /// candidate range, not r ≥ h.
+    #[test]
+    fn kernels_and_gradients_vanish_beyond_the_support() {
+        fn check<K: Kernel>(k: K) {
+            let h = k.support();
+            for c in 0..=1000 {
+                let r = h * (1.0 + 1e-6) + c as f32 * 3.0 * h / 1000.0;
+                assert_eq!(k.w(r), 0.0, "w({r}), h = {h}");
+                assert_eq!(k.dw(r), 0.0, "dw({r}), h = {h}");
+            }
+        }
+        for h in [0.011, 0.05, 0.7, 2.0] {
+            check(Spiky::new(h));
+            check(CubicSpline::new(h));
+            check(WendlandC2::new(h));
+        }
+    }
+
     #[test]
     fn seed_normalisation_is_wrong_in_2d() {
         // The seed's 4/(πh³) factor: its integral is 2h/3, not 1 — proves why we changed it.

@@ -160,7 +160,9 @@ pub fn for_each_band<const N: usize>(
 
 /// One evaluation of a symmetric pair pass over a chunk: the `N` values the
 /// particle receives (already weighted by the neighbours' masses, say), the `N`
-/// values each neighbour lane receives, and the mask of real pairs.
+/// values each neighbour lane receives, and the mask of the pairs to count
+/// (a constant zero where the caller does not need the count: the counting then
+/// compiles away).
 pub type PairOut<const N: usize> = ([Pack; N], [Pack; N], Pack);
 
 /// Evaluates `pair(i, base, valid)` once for every unordered pair of sorted

@@ -329,7 +329,6 @@ fn summation_density<K: Kernel>(
 struct ForceTerm<'a, K> {
     k: &'a K,
     fl: &'a Lanes,
-    h2: Pack,
     r2_min: Pack,
     eta2: Pack,
     half_alpha_c_l: Pack,
@@ -343,7 +342,6 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
         ForceTerm {
             k,
             fl,
-            h2: Pack::splat(h * h),
             r2_min: Pack::splat(1e-12 * h * h),
             eta2: Pack::splat(0.01 * l * l),
             // Π uses 1/ρ̄ᵢⱼ = 2/(ρᵢ + ρⱼ), taken as ½(1/ρᵢ + 1/ρⱼ): equal to O((Δρ/ρ)²),
@@ -354,17 +352,19 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
     }
 
     /// (Sᵢⱼ)ₓ, (Sᵢⱼ)ᵧ of fluid particle `i` against the chunk of `o` (the
-    /// neighbours' lanes) at `base`, zero outside the mask `valid` and r < h.
+    /// neighbours' lanes) at `base`, zero outside the mask `valid` and for r ≥ h.
     #[inline(always)]
     fn eval(&self, i: usize, base: usize, valid: Pack, o: &Lanes) -> (Pack, Pack) {
         let fl = self.fl;
         let dx = Pack::splat(fl.x[i]) - lane(&o.x, base);
         let dy = Pack::splat(fl.y[i]) - lane(&o.y, base);
         let r2 = dx * dx + dy * dy;
-        let ok = valid & r2.simd_lt(self.h2) & self.r2_min.simd_lt(r2);
-        // Masked-out lanes (r ≈ 0) may be non-finite; `select` drops them.
+        // One mask, on the kernel factor g, which every term carries: lanes
+        // outside the range or at r ≈ 0 (non-finite g) become zero; beyond the
+        // support dW/dr is already zero.
+        let ok = valid & self.r2_min.simd_lt(r2);
         let inv_r = rsqrt(r2);
-        let g = self.k.dw_pack(r2 * inv_r) * inv_r;
+        let g = ok.select(self.k.dw_pack(r2 * inv_r) * inv_r, Pack::ZERO);
         let inv_d = recip(r2 + self.eta2);
         let vx = Pack::splat(fl.vx[i]) - lane(&o.vx, base);
         let vy = Pack::splat(fl.vy[i]) - lane(&o.vy, base);
@@ -374,9 +374,7 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
             * (Pack::splat(fl.p_over_rho2[i]) + lane(&o.p_over_rho2, base)
                 - self.half_alpha_c_l * mu * irs);
         let visc = g * self.nu * irs * r2 * inv_d;
-        let sx = ok.select(visc * vx - coef * dx, Pack::ZERO);
-        let sy = ok.select(visc * vy - coef * dy, Pack::ZERO);
-        (sx, sy)
+        (visc * vx - coef * dx, visc * vy - coef * dy)
     }
 }
 
@@ -844,7 +842,8 @@ impl SphSolver {
                 |i, base, valid| {
                     let (sx, sy) = pair_term(i, base, valid, fl);
                     let (mj, mi) = (lane(&fl.m, base), Pack::splat(fl.m[i]));
-                    ([mj * sx, mj * sy], [-(mi * sx), -(mi * sy)], valid)
+                    // Pairs are counted by the density pass: no mask to count here.
+                    ([mj * sx, mj * sy], [-(mi * sx), -(mi * sy)], Pack::ZERO)
                 },
             );
             accel.clear();

@@ -25,8 +25,9 @@ const BLOCK: usize = 256;
 pub(super) struct Pairs<'a> {
     /// Sorted index j of each neighbour.
     pub j: &'a [u32],
-    /// mⱼ∇ᵢWᵢⱼ (kg/m³ per m), x and y side by side: a sweep loads both at once.
-    pub g: &'a [Vec2],
+    /// mⱼ∇ᵢWᵢⱼ (kg/m³ per m), x and y interleaved (two values per pair): a
+    /// sweep loads two pairs' gradients as one 4-lane vector.
+    pub g: &'a [f32],
     /// mⱼWᵢⱼ (kg/m³).
     pub w: &'a [f32],
     /// mⱼ (xᵢⱼ·∇ᵢWᵢⱼ)/(rᵢⱼ² + η²), Morris et al. (1997, eq. 8)'s viscous factor.
@@ -42,7 +43,7 @@ struct Block {
     /// `start[k]..start[k + 1]` index the pairs of particle `first + k`.
     start: Vec<u32>,
     j: Vec<u32>,
-    g: Vec<Vec2>,
+    g: Vec<f32>,
     w: Vec<f32>,
     f: Vec<f32>,
 }
@@ -54,7 +55,10 @@ struct Block {
 struct Staging {
     len: usize,
     j: [u32; STAGING],
-    v: [[f32; STAGING]; 4],
+    /// mⱼ∇W, x and y interleaved as in [`Pairs::g`].
+    g: [f32; 2 * STAGING],
+    w: [f32; STAGING],
+    f: [f32; STAGING],
 }
 
 /// Capacity of [`Staging`]; flushed when a chunk might not fit.
@@ -65,7 +69,9 @@ impl Default for Staging {
         Staging {
             len: 0,
             j: [0; STAGING],
-            v: [[0.0; STAGING]; 4],
+            g: [0.0; 2 * STAGING],
+            w: [0.0; STAGING],
+            f: [0.0; STAGING],
         }
     }
 }
@@ -78,16 +84,17 @@ impl Staging {
         if self.len + LANES > STAGING {
             self.flush(block);
         }
-        let values = values.map(|p| p.to_array());
+        let [gx, gy, w, f] = values.map(|p| p.to_array());
         let mut bits = bits;
         while bits != 0 {
             let l = bits.trailing_zeros() as usize;
             bits &= bits - 1;
             let at = self.len;
             self.j[at] = (base + l) as u32;
-            for (dst, src) in self.v.iter_mut().zip(&values) {
-                dst[at] = src[l];
-            }
+            self.g[2 * at] = gx[l];
+            self.g[2 * at + 1] = gy[l];
+            self.w[at] = w[l];
+            self.f[at] = f[l];
             self.len += 1;
         }
     }
@@ -97,14 +104,9 @@ impl Staging {
     fn flush(&mut self, block: &mut Block) {
         let n = self.len;
         block.j.extend_from_slice(&self.j[..n]);
-        block.g.extend(
-            self.v[0][..n]
-                .iter()
-                .zip(&self.v[1][..n])
-                .map(|(&x, &y)| Vec2::new(x, y)),
-        );
-        block.w.extend_from_slice(&self.v[2][..n]);
-        block.f.extend_from_slice(&self.v[3][..n]);
+        block.g.extend_from_slice(&self.g[..2 * n]);
+        block.w.extend_from_slice(&self.w[..n]);
+        block.f.extend_from_slice(&self.f[..n]);
         self.len = 0;
     }
 }
@@ -115,7 +117,7 @@ impl Block {
         let r = self.start[k] as usize..self.start[k + 1] as usize;
         Pairs {
             j: &self.j[r.clone()],
-            g: &self.g[r.clone()],
+            g: &self.g[2 * r.start..2 * r.end],
             w: &self.w[r.clone()],
             f: &self.f[r],
         }
@@ -318,38 +320,92 @@ impl PairLists {
     }
 }
 
-/// Σₖ term(jₖ, mⱼ∇Wᵢⱼ) over the pairs `p`, in four interleaved partial sums
-/// (the gathers and multiplications of four pairs overlap instead of waiting on
-/// one chain of additions), added in a fixed order: deterministic.
+/// The sweeps' vector type: the gradients of two pairs, [x₀, y₀, x₁, y₁].
+type Quad = wide::f32x4;
+
+/// The sums of a sweep over the pairs `p` of `term(j, lanes)`: four pairs per
+/// step, their gradients as two [`Quad`]s and `term` giving, for each pair, the
+/// two lanes to multiply with its gradient's x and y. Two 4-lane accumulators
+/// make four partial sums per component (pairs k mod 4), added in a fixed order
+/// at the end: deterministic. Against one scalar gather per pair and
+/// component, this halves the instructions of the DFSPH pressure solves.
 #[inline(always)]
-fn gather_sum<const N: usize>(p: &Pairs<'_>, term: impl Fn(usize, Vec2) -> [f32; N]) -> [f32; N] {
-    let mut acc = [[0.0f32; 4]; N];
-    let (j4, g4) = (p.j.chunks_exact(4), p.g.chunks_exact(4));
-    let (jr, gr) = (j4.remainder(), g4.remainder());
-    let mut add = |j: &[u32], g: &[Vec2], len: usize| {
-        for l in 0..len {
-            let t = term(j[l] as usize, g[l]);
-            for c in 0..N {
-                acc[c][l] += t[c];
-            }
-        }
-    };
-    for (j, g) in j4.zip(g4) {
-        add(j, g, 4);
+fn gather_quads(p: &Pairs<'_>, term: impl Fn(usize) -> [f32; 2]) -> (Quad, Quad, [f32; 2]) {
+    let (j4, g8) = (p.j.chunks_exact(4), p.g.chunks_exact(8));
+    let (jr, gr) = (j4.remainder(), g8.remainder());
+    let (mut lo, mut hi) = (Quad::ZERO, Quad::ZERO);
+    for (j, g) in j4.zip(g8) {
+        let [a, b, c, d] = [0, 1, 2, 3].map(|l| term(j[l] as usize));
+        lo += Quad::from([g[0], g[1], g[2], g[3]]) * Quad::from([a[0], a[1], b[0], b[1]]);
+        hi += Quad::from([g[4], g[5], g[6], g[7]]) * Quad::from([c[0], c[1], d[0], d[1]]);
     }
-    add(jr, gr, jr.len());
-    acc.map(|a| (a[0] + a[1]) + (a[2] + a[3]))
+    let mut rest = [0.0f32; 2];
+    for (&j, g) in jr.iter().zip(gr.chunks_exact(2)) {
+        let t = term(j as usize);
+        rest[0] += g[0] * t[0];
+        rest[1] += g[1] * t[1];
+    }
+    (lo, hi, rest)
 }
 
 /// Σₖ mⱼ∇Wᵢⱼ·a[jₖ] over the pairs `p`.
 #[inline(always)]
 pub(super) fn gather_dot(p: &Pairs<'_>, a: &[Vec2]) -> f32 {
-    gather_sum(p, |j, g| [g.dot(a[j])])[0]
+    let (lo, hi, rest) = gather_quads(p, |j| a[j].to_array());
+    let (l, h) = (lo.to_array(), hi.to_array());
+    ((l[0] + l[2]) + (h[0] + h[2])) + ((l[1] + l[3]) + (h[1] + h[3])) + (rest[0] + rest[1])
 }
 
 /// Σₖ mⱼ∇Wᵢⱼ·s[jₖ] over the pairs `p`, a vector.
 #[inline(always)]
 pub(super) fn gather_scale(p: &Pairs<'_>, s: &[f32]) -> Vec2 {
-    let [x, y] = gather_sum(p, |j, g| (g * s[j]).to_array());
-    Vec2::new(x, y)
+    let (lo, hi, rest) = gather_quads(p, |j| [s[j], s[j]]);
+    let (l, h) = (lo.to_array(), hi.to_array());
+    Vec2::new(
+        (l[0] + l[2]) + (h[0] + h[2]) + rest[0],
+        (l[1] + l[3]) + (h[1] + h[3]) + rest[1],
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every list length (each remainder of the four-pair steps), against f64 sums.
+    #[test]
+    fn sweeps_sum_every_pair_once() {
+        let n = 40;
+        let a: Vec<Vec2> = (0..n)
+            .map(|k| Vec2::new((k as f32 * 0.37).sin(), (k as f32 * 0.11).cos()))
+            .collect();
+        let s: Vec<f32> = (0..n).map(|k| 1.0 + (k as f32 * 0.7).sin()).collect();
+        for len in 0..=13 {
+            let j: Vec<u32> = (0..len).map(|k| ((k * 7 + 3) % n) as u32).collect();
+            let g: Vec<f32> = (0..2 * len)
+                .map(|k| 0.5 - (k as f32 * 0.29).cos())
+                .collect();
+            let (w, f) = (vec![0.0; len], vec![0.0; len]);
+            let p = Pairs {
+                j: &j,
+                g: &g,
+                w: &w,
+                f: &f,
+            };
+            let (mut dot, mut sx, mut sy) = (0.0f64, 0.0f64, 0.0f64);
+            for k in 0..len {
+                let (jk, gx, gy) = (j[k] as usize, g[2 * k] as f64, g[2 * k + 1] as f64);
+                dot += gx * a[jk].x as f64 + gy * a[jk].y as f64;
+                sx += gx * s[jk] as f64;
+                sy += gy * s[jk] as f64;
+            }
+            let tol = 1e-5 * (1.0 + len as f64);
+            assert!(
+                (gather_dot(&p, &a) as f64 - dot).abs() < tol,
+                "dot, {len} pairs"
+            );
+            let v = gather_scale(&p, &s);
+            assert!((v.x as f64 - sx).abs() < tol, "scale x, {len} pairs");
+            assert!((v.y as f64 - sy).abs() < tol, "scale y, {len} pairs");
+        }
+    }
 }

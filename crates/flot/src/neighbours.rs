@@ -22,6 +22,11 @@ pub const MAX_REACH: usize = 2;
 /// the border cells (they still find all neighbours, just less efficiently).
 #[derive(Debug, Clone)]
 pub struct CellGrid {
+    /// The grid as built: the largest extent a fitted sort may use.
+    frame: (Vec2, usize, usize),
+    /// After [`CellGrid::fit_and_sort`]: the box of the sorted positions grown
+    /// by the radius, outside which nothing has a neighbour.
+    near: Option<(Vec2, Vec2)>,
     origin: Vec2,
     radius: f32,
     reach: usize,
@@ -51,6 +56,8 @@ impl CellGrid {
         let nx = ((size.x / cell).ceil() as usize).max(1);
         let ny = ((size.y / cell).ceil() as usize).max(1);
         CellGrid {
+            frame: (min, nx, ny),
+            near: None,
             origin: min,
             radius,
             reach,
@@ -61,6 +68,38 @@ impl CellGrid {
             cell_start: vec![0; nx * ny + 1],
             cell_of: Vec::new(),
         }
+    }
+
+    /// [`CellGrid::sort`] on the cells of the grid as built that hold
+    /// `positions`, not all of them: a dam-break column fills a seventh of its
+    /// tank, and the sort's work over the cells shrinks with it. The cells stay
+    /// those of the full grid, so a particle's cell, and the sorted order, do not
+    /// depend on the fit. Queries from outside still find all their neighbours
+    /// (clamped to the border cells), and those farther than the radius from
+    /// every position get empty ranges at once (wall particles far from the fluid).
+    pub fn fit_and_sort(&mut self, positions: &[Vec2], order: &mut Vec<u32>) {
+        let (o, nx0, ny0) = self.frame;
+        let (lo, hi) = positions
+            .par_iter()
+            .with_min_len(4 * MIN_CHUNK)
+            .fold(
+                || (Vec2::INFINITY, Vec2::NEG_INFINITY),
+                |(lo, hi), &p| (lo.min(p), hi.max(p)),
+            )
+            .reduce(
+                || (Vec2::INFINITY, Vec2::NEG_INFINITY),
+                |a, b| (a.0.min(b.0), a.1.max(b.1)),
+            );
+        // `as usize` saturates: below the frame (and NaN, and no positions) is 0.
+        let cell = |v: f32, n: usize| ((v * self.inv_cell) as usize).min(n - 1);
+        let (x0, y0) = (cell(lo.x - o.x, nx0), cell(lo.y - o.y, ny0));
+        let (x1, y1) = (cell(hi.x - o.x, nx0).max(x0), cell(hi.y - o.y, ny0).max(y0));
+        self.origin = o + Vec2::new(x0 as f32, y0 as f32) * self.cell;
+        self.nx = x1 - x0 + 1;
+        self.ny = y1 - y0 + 1;
+        self.sort_cells(positions, order);
+        let grow = Vec2::splat(self.radius);
+        self.near = Some((lo - grow, hi + grow));
     }
 
     /// Cells along x and y.
@@ -87,6 +126,13 @@ impl CellGrid {
     /// permutation such that `order[k]` is the old index of the particle that
     /// goes to sorted slot `k`; the caller gathers its arrays with it.
     pub fn sort(&mut self, positions: &[Vec2], order: &mut Vec<u32>) {
+        let (o, nx, ny) = self.frame;
+        (self.origin, self.nx, self.ny, self.near) = (o, nx, ny, None);
+        self.sort_cells(positions, order);
+    }
+
+    /// The counting sort on the grid's current cells.
+    fn sort_cells(&mut self, positions: &[Vec2], order: &mut Vec<u32>) {
         let ncell = self.nx * self.ny;
         self.cell_start.clear();
         self.cell_start.resize(ncell + 1, 0);
@@ -135,6 +181,11 @@ impl CellGrid {
     /// [`CellGrid::sort`].
     #[inline(always)]
     pub fn neighbour_ranges(&self, p: Vec2) -> [Range<usize>; 2 * MAX_REACH + 1] {
+        if let Some((lo, hi)) = self.near
+            && !(p.cmpge(lo).all() && p.cmple(hi).all())
+        {
+            return std::array::from_fn(|_| 0..0);
+        }
         let (cx, cy) = self.coords(p);
         let r = self.reach;
         let cx0 = cx.saturating_sub(r);
@@ -377,6 +428,64 @@ mod tests {
                 for (i, p) in points.iter().enumerate() {
                     prop_assert_eq!(&found[i], &brute(&points, *p, h));
                 }
+            }
+        }
+    }
+
+    proptest! {
+        /// A grid fitted to a cluster: the same sorted order as the full grid,
+        /// queries from anywhere (inside, beside, far outside: wall particles)
+        /// equal brute force, and the half-stencil finds every pair once.
+        #[test]
+        fn fitted_grid_keeps_the_order_and_finds_every_neighbour(
+            pts in prop::collection::vec((0.0f32..1.0, 0.0f32..1.0), 1..200),
+            box_min in (0.0f32..2.0, 0.0f32..1.0),
+            box_size in (0.01f32..1.0, 0.01f32..1.0),
+            queries in prop::collection::vec((-0.5f32..3.5, -0.5f32..2.5), 1..50),
+            h in 0.05f32..0.8,
+        ) {
+            let points: Vec<Vec2> = pts
+                .iter()
+                .map(|&(x, y)| Vec2::new(box_min.0 + x * box_size.0, box_min.1 + y * box_size.1))
+                .collect();
+            let max = Vec2::new(3.0, 2.0);
+            for sub in [1, 2] {
+                let mut full = CellGrid::subdivided(Vec2::ZERO, max, h, sub);
+                let mut fitted = full.clone();
+                let (mut order_full, mut order) = (Vec::new(), Vec::new());
+                full.sort(&points, &mut order_full);
+                fitted.fit_and_sort(&points, &mut order);
+                prop_assert_eq!(&order, &order_full);
+                let mut sorted = Vec::new();
+                gather(&points, &order, &mut sorted);
+                let all = points.iter().copied().chain(queries.iter().map(|&(x, y)| Vec2::new(x, y)));
+                for q in all {
+                    let mut v = Vec::new();
+                    fitted.for_each_neighbour(q, &sorted, |j, _| v.push(order[j] as usize));
+                    v.sort();
+                    prop_assert_eq!(v, brute(&points, q, h));
+                }
+                let mut found = Vec::new();
+                for (i, &p) in sorted.iter().enumerate() {
+                    for r in fitted.forward_ranges(p, i) {
+                        for j in r {
+                            if (p - sorted[j]).length_squared() < h * h {
+                                let (a, b) = (order[i] as usize, order[j] as usize);
+                                found.push((a.min(b), a.max(b)));
+                            }
+                        }
+                    }
+                }
+                found.sort();
+                let mut expected = Vec::new();
+                for a in 0..points.len() {
+                    for b in a + 1..points.len() {
+                        if (points[a] - points[b]).length_squared() < h * h {
+                            expected.push((a, b));
+                        }
+                    }
+                }
+                prop_assert_eq!(found, expected);
             }
         }
     }

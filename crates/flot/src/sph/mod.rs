@@ -635,7 +635,7 @@ impl SphSolver {
     fn sort_by_cell(&mut self, phase: usize) {
         let s = &mut *self;
         s.counters.time(phase, || {
-            s.grid.sort(&s.x_pred, &mut s.order);
+            s.grid.fit_and_sort(&s.x_pred, &mut s.order);
             let o = &s.order;
             gather(&s.x_pred, o, &mut s.scratch_v2);
             std::mem::swap(&mut s.x_pred, &mut s.scratch_v2);

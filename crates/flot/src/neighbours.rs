@@ -465,27 +465,9 @@ mod tests {
                     v.sort();
                     prop_assert_eq!(v, brute(&points, q, h));
                 }
-                let mut found = Vec::new();
-                for (i, &p) in sorted.iter().enumerate() {
-                    for r in fitted.forward_ranges(p, i) {
-                        for j in r {
-                            if (p - sorted[j]).length_squared() < h * h {
-                                let (a, b) = (order[i] as usize, order[j] as usize);
-                                found.push((a.min(b), a.max(b)));
-                            }
-                        }
-                    }
-                }
+                let mut found = sorted_forward_pairs(&fitted, &points, &order, h);
                 found.sort();
-                let mut expected = Vec::new();
-                for a in 0..points.len() {
-                    for b in a + 1..points.len() {
-                        if (points[a] - points[b]).length_squared() < h * h {
-                            expected.push((a, b));
-                        }
-                    }
-                }
-                prop_assert_eq!(found, expected);
+                prop_assert_eq!(found, brute_pairs(&points, h));
             }
         }
     }
@@ -496,8 +478,18 @@ mod tests {
         let mut g = CellGrid::subdivided(Vec2::ZERO, max, h, sub);
         let mut order = Vec::new();
         g.sort(points, &mut order);
+        sorted_forward_pairs(&g, points, &order, h)
+    }
+
+    /// [`forward_pairs`] of a grid sorted with `order`.
+    fn sorted_forward_pairs(
+        g: &CellGrid,
+        points: &[Vec2],
+        order: &[u32],
+        h: f32,
+    ) -> Vec<(usize, usize)> {
         let mut sorted = Vec::new();
-        gather(points, &order, &mut sorted);
+        gather(points, order, &mut sorted);
         let mut pairs = Vec::new();
         for (i, &p) in sorted.iter().enumerate() {
             for r in g.forward_ranges(p, i) {
@@ -512,6 +504,19 @@ mod tests {
         pairs
     }
 
+    /// Unordered pairs {a, b} (a < b) closer than `h`, by brute force, sorted.
+    fn brute_pairs(points: &[Vec2], h: f32) -> Vec<(usize, usize)> {
+        let mut expected = Vec::new();
+        for a in 0..points.len() {
+            for b in a + 1..points.len() {
+                if (points[a] - points[b]).length_squared() < h * h {
+                    expected.push((a, b));
+                }
+            }
+        }
+        expected
+    }
+
     proptest! {
         #[test]
         fn forward_ranges_find_each_pair_exactly_once(
@@ -519,14 +524,7 @@ mod tests {
             h in 0.05f32..1.5,
         ) {
             let points: Vec<Vec2> = pts.iter().map(|&(x, y)| Vec2::new(x, y)).collect();
-            let mut expected = Vec::new();
-            for a in 0..points.len() {
-                for b in a + 1..points.len() {
-                    if (points[a] - points[b]).length_squared() < h * h {
-                        expected.push((a, b));
-                    }
-                }
-            }
+            let expected = brute_pairs(&points, h);
             for sub in [1, 2] {
                 let mut found = forward_pairs(&points, Vec2::new(3.0, 2.0), h, sub);
                 found.sort();

@@ -168,18 +168,21 @@ fn mean_distance(app: &FlotApp, ids: &[u32], c: Vec2) -> f32 {
     sum / ids.len() as f32
 }
 
+/// Ids of the particles within `radius` (m) of `at`.
+fn ids_near(app: &FlotApp, at: Vec2, radius: f32) -> Vec<u32> {
+    let p = app.state.sim.particles().expect("particles");
+    (0..p.len())
+        .filter(|&i| (p.position[i] - at).length() < radius)
+        .map(|i| p.id[i])
+        .collect()
+}
+
 fn drag_test(button: PointerButton) -> (f32, f32) {
     let mut h = harness();
     h.step();
     let cursor = Vec2::new(1.2, 1.0);
     let pos: Pos2 = world_to_screen(h.state(), cursor).expect("canvas drawn");
-    let ids: Vec<u32> = {
-        let p = h.state().state.sim.particles().expect("particles");
-        (0..p.len())
-            .filter(|&i| (p.position[i] - cursor).length() < 0.5)
-            .map(|i| p.id[i])
-            .collect()
-    };
+    let ids = ids_near(h.state(), cursor, 0.5);
     assert!(ids.len() > 20, "particles under the cursor");
     let before = mean_distance(h.state(), &ids, cursor);
     hold(&mut h, pos, button, Modifiers::NONE, 15);
@@ -713,13 +716,7 @@ fn left_drag_attracts_fluid_with_the_stepping_thread() {
     h.step();
     let cursor = Vec2::new(1.2, 1.0);
     let pos = world_to_screen(h.state(), cursor).expect("canvas drawn");
-    let ids: Vec<u32> = {
-        let p = h.state().state.sim.particles().expect("particles");
-        (0..p.len())
-            .filter(|&i| (p.position[i] - cursor).length() < 0.5)
-            .map(|i| p.id[i])
-            .collect()
-    };
+    let ids = ids_near(h.state(), cursor, 0.5);
     let before = mean_distance(h.state(), &ids, cursor);
     let t0 = h.state().state.sim.time();
     h.event(Event::PointerMoved(pos));

@@ -22,8 +22,11 @@ pub const MAX_REACH: usize = 2;
 /// the border cells (they still find all neighbours, just less efficiently).
 #[derive(Debug, Clone)]
 pub struct CellGrid {
-    /// The grid as built: the largest extent a fitted sort may use.
-    frame: (Vec2, usize, usize),
+    /// Cells of the grid as built, along x and y: the largest extent a fitted
+    /// sort may use.
+    frame: (usize, usize),
+    /// First cell (x, y) of the fitted grid in the grid as built.
+    offset: (usize, usize),
     /// After [`CellGrid::fit_and_sort`]: the box of the sorted positions grown
     /// by the radius, outside which nothing has a neighbour.
     near: Option<(Vec2, Vec2)>,
@@ -56,7 +59,8 @@ impl CellGrid {
         let nx = ((size.x / cell).ceil() as usize).max(1);
         let ny = ((size.y / cell).ceil() as usize).max(1);
         CellGrid {
-            frame: (min, nx, ny),
+            frame: (nx, ny),
+            offset: (0, 0),
             near: None,
             origin: min,
             radius,
@@ -73,12 +77,12 @@ impl CellGrid {
     /// [`CellGrid::sort`] on the cells of the grid as built that hold
     /// `positions`, not all of them: a dam-break column fills a seventh of its
     /// tank, and the sort's work over the cells shrinks with it. The cells stay
-    /// those of the full grid, so a particle's cell, and the sorted order, do not
-    /// depend on the fit. Queries from outside still find all their neighbours
+    /// those of the full grid (see [`CellGrid::coords`]), so a particle's cell,
+    /// and the sorted order, do not depend on the fit. Queries from outside still find all their neighbours
     /// (clamped to the border cells), and those farther than the radius from
     /// every position get empty ranges at once (wall particles far from the fluid).
     pub fn fit_and_sort(&mut self, positions: &[Vec2], order: &mut Vec<u32>) {
-        let (o, nx0, ny0) = self.frame;
+        let (nx0, ny0) = self.frame;
         let (lo, hi) = positions
             .par_iter()
             .with_min_len(4 * MIN_CHUNK)
@@ -91,14 +95,17 @@ impl CellGrid {
                 |a, b| (a.0.min(b.0), a.1.max(b.1)),
             );
         // `as usize` saturates: below the frame (and NaN, and no positions) is 0.
+        let o = self.origin;
         let cell = |v: f32, n: usize| ((v * self.inv_cell) as usize).min(n - 1);
         let (x0, y0) = (cell(lo.x - o.x, nx0), cell(lo.y - o.y, ny0));
         let (x1, y1) = (cell(hi.x - o.x, nx0).max(x0), cell(hi.y - o.y, ny0).max(y0));
-        self.origin = o + Vec2::new(x0 as f32, y0 as f32) * self.cell;
+        self.offset = (x0, y0);
         self.nx = x1 - x0 + 1;
         self.ny = y1 - y0 + 1;
         self.sort_cells(positions, order);
-        let grow = Vec2::splat(self.radius);
+        // Grown a little more than the radius: the box must not round inwards
+        // past a pair that the distance test (r² < h²) accepts.
+        let grow = Vec2::splat(self.radius * (1.0 + 1e-5)) + 1e-5 * (hi - lo).abs();
         self.near = Some((lo - grow, hi + grow));
     }
 
@@ -112,13 +119,19 @@ impl CellGrid {
         self.cell
     }
 
-    /// Cell coordinates of a position, clamped into the grid.
+    /// Cell coordinates of a position, clamped into the grid: the cell of the
+    /// grid as built less the fitted grid's offset, so that both give a particle
+    /// the same cell to the bit.
     #[inline(always)]
     pub fn coords(&self, p: Vec2) -> (usize, usize) {
         let q = (p - self.origin) * self.inv_cell;
         // `as usize` saturates negatives and NaN to 0.
-        let cx = (q.x as usize).min(self.nx - 1);
-        let cy = (q.y as usize).min(self.ny - 1);
+        let cx = (q.x as usize)
+            .saturating_sub(self.offset.0)
+            .min(self.nx - 1);
+        let cy = (q.y as usize)
+            .saturating_sub(self.offset.1)
+            .min(self.ny - 1);
         (cx, cy)
     }
 
@@ -126,8 +139,8 @@ impl CellGrid {
     /// permutation such that `order[k]` is the old index of the particle that
     /// goes to sorted slot `k`; the caller gathers its arrays with it.
     pub fn sort(&mut self, positions: &[Vec2], order: &mut Vec<u32>) {
-        let (o, nx, ny) = self.frame;
-        (self.origin, self.nx, self.ny, self.near) = (o, nx, ny, None);
+        let (nx, ny) = self.frame;
+        (self.offset, self.nx, self.ny, self.near) = ((0, 0), nx, ny, None);
         self.sort_cells(positions, order);
     }
 
@@ -450,12 +463,29 @@ mod tests {
                 .collect();
             let max = Vec2::new(3.0, 2.0);
             for sub in [1, 2] {
-                let mut full = CellGrid::subdivided(Vec2::ZERO, max, h, sub);
+                let full = CellGrid::subdivided(Vec2::ZERO, max, h, sub);
+                // The order, also with points exactly on cell boundaries. (Their
+                // neighbours are not compared: a pair within f32 rounding of the
+                // radius may land two cells apart in any grid, as the kernels
+                // vanish there.)
+                let cell = h / sub as f32;
+                let on = |lo: f32, size: f32, k: usize| {
+                    (((lo / cell).ceil() + k as f32) * cell).min(lo + size)
+                };
+                let mut edges = points.clone();
+                edges.extend((0..40).map(|k| {
+                    Vec2::new(on(box_min.0, box_size.0, k % 7), on(box_min.1, box_size.1, k / 7))
+                }));
+                for pts in [&points, &edges] {
+                    let (mut g_full, mut g_fit) = (full.clone(), full.clone());
+                    let (mut order_full, mut order_fit) = (Vec::new(), Vec::new());
+                    g_full.sort(pts, &mut order_full);
+                    g_fit.fit_and_sort(pts, &mut order_fit);
+                    prop_assert_eq!(order_fit, order_full);
+                }
                 let mut fitted = full.clone();
-                let (mut order_full, mut order) = (Vec::new(), Vec::new());
-                full.sort(&points, &mut order_full);
+                let mut order = Vec::new();
                 fitted.fit_and_sort(&points, &mut order);
-                prop_assert_eq!(&order, &order_full);
                 let mut sorted = Vec::new();
                 gather(&points, &order, &mut sorted);
                 let all = points.iter().copied().chain(queries.iter().map(|&(x, y)| Vec2::new(x, y)));

@@ -192,9 +192,10 @@ impl SphSolver {
     /// and 3) on the step's neighbour lists; returns the number of iterations.
     ///
     /// Warm start (Bender & Koschier 2017 warm-start both solves with the last
-    /// step's κ): the first iteration's error picks the compressed particles,
-    /// which first get half the previous step's κ (as SPlisHSPlasH's DFSPH does;
-    /// see [`WarmStart`] for its Δt scaling), then the iterations correct the rest.
+    /// step's κ): particles first get half the previous step's κ (as
+    /// SPlisHSPlasH's DFSPH does; see [`WarmStart`] for its Δt scaling), all of
+    /// them in the density solve, those its first error sweep finds diverging in
+    /// the divergence solve; then the iterations correct the rest.
     /// A shortened step (`keep_warm` false) uses the guess but keeps it for the next.
     fn solve(&mut self, dt: f32, target: Target, keep_warm: bool, phase: usize) -> u32 {
         let n = self.x.len();

@@ -322,10 +322,7 @@ fn summation_density<K: Kernel>(
 /// eq. 8) ν (1/ρᵢ + 1/ρⱼ) (xᵢⱼ·∇Wᵢⱼ)/(r² + η²) vᵢⱼ. Walls are neighbours with zero
 /// velocity, so they take part in the artificial viscosity (as DualSPHysics does:
 /// a numerical wall friction) and in no-slip.
-///
-/// A struct with an always-inlined method rather than a closure: the closure was
-/// compiled out of line, its eight-lane arguments and results passing through
-/// the stack on every chunk.
+/// One term for the fluid pass and the one-sided wall and image passes.
 struct ForceTerm<'a, K> {
     k: &'a K,
     fl: &'a Lanes,
@@ -811,15 +808,13 @@ impl SphSolver {
         let per = self.periodic.as_ref();
         let p = &self.params;
         let term = ForceTerm::new(k, fl, p, alpha);
-        let pair_term =
-            |i: usize, base: usize, valid: Pack, o: &Lanes| term.eval(i, base, valid, o);
         // Σ mⱼSᵢⱼ over one-sided neighbours `o` (walls, periodic images) in `ranges`
         // of particle i; called only where there are ranges (see `summation_density`).
         let one_sided = |i: usize, ranges: [Range<usize>; NEAR], o: &Lanes| {
             let (mut ax, mut ay) = (Pack::ZERO, Pack::ZERO);
             for r in ranges {
                 for_each_chunk(r, |base, valid| {
-                    let (sx, sy) = pair_term(i, base, valid, o);
+                    let (sx, sy) = term.eval(i, base, valid, o);
                     let mj = lane(&o.m, base);
                     ax += mj * sx;
                     ay += mj * sy;
@@ -840,7 +835,7 @@ impl SphSolver {
                 fl,
                 [&mut ax_all[..], &mut ay_all[..]],
                 |i, base, valid| {
-                    let (sx, sy) = pair_term(i, base, valid, fl);
+                    let (sx, sy) = term.eval(i, base, valid, fl);
                     let (mj, mi) = (lane(&fl.m, base), Pack::splat(fl.m[i]));
                     // Pairs are counted by the density pass: no mask to count here.
                     ([mj * sx, mj * sy], [-(mi * sx), -(mi * sy)], Pack::ZERO)

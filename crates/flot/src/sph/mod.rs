@@ -773,8 +773,10 @@ impl SphSolver {
                             add(xp[j], j);
                         }
                     }
-                    if let Some(per) = per {
-                        for r in per.ranges_near(xb).into_iter().flatten() {
+                    if let Some(per) = per
+                        && let Some(ranges) = per.ranges_near(xb)
+                    {
+                        for r in ranges {
                             for m in r {
                                 add(per.images.x[m], per.images.source[m] as usize);
                             }

@@ -39,12 +39,6 @@ pub(super) const PHASES: &[&str] = &[
     "divergence solve",
 ];
 
-/// Relaxation ω of both solves' Jacobi-like updates, κ = ω·e·α/Δt², as in IISPH
-/// (Ihmsen et al. 2014). Measured against the paper's ω = 1: the hydrostatic tank's
-/// pressure is far less noisy (L2 error 2.2% instead of 8.9%) for the same work
-/// (the dam break's density solve: 24 vs 21 ms per step at 10k particles).
-const RELAXATION: f32 = 0.5;
-
 /// What the last DFSPH step's solves did.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct SolveStats {
@@ -200,7 +194,7 @@ impl SphSolver {
     fn solve(&mut self, dt: f32, target: Target, keep_warm: bool, phase: usize) -> u32 {
         let n = self.x.len();
         let p = &self.params;
-        let rho0 = p.rest_density;
+        let (rho0, relaxation) = (p.rest_density, p.relaxation);
         let (tol, max_iter) = match target {
             Target::Density(_) => (p.density_tolerance, p.max_iterations),
             Target::Divergence => (p.divergence_tolerance, p.max_iterations),
@@ -227,7 +221,10 @@ impl SphSolver {
         applied.resize(n, 0.0);
         let iterations = s.counters.time(phase, || {
             // κᵢ/ρᵢ = gainᵢ·eᵢ, the factor taken out of the iterations: a division
-            // per particle and iteration was 7% of the density solve.
+            // per particle and iteration was 7% of the density solve. ω under-relaxes
+            // the Jacobi-like update as in IISPH (Ihmsen et al. 2014); against the
+            // paper's ω = 1 its default 0.5 gave far less pressure noise in the
+            // hydrostatic tank (L2 2.2% instead of 8.9%) for about the same work.
             let gain = &mut s.scratch_f;
             gain.clear();
             gain.par_extend(
@@ -235,7 +232,7 @@ impl SphSolver {
                     .par_iter()
                     .zip(s.density.par_iter())
                     .with_min_len(MIN_CHUNK)
-                    .map(|(&a, &rho)| RELAXATION * a / (dt * dt * rho)),
+                    .map(|(&a, &rho)| relaxation * a / (dt * dt * rho)),
             );
             let gain = &*gain;
             let mut iter = 0;

@@ -57,6 +57,37 @@ fn dfsph_hydrostatic_tank_matches_rho_g_depth() {
     hydrostatic_tank(&[("solver.method", "\"dfsph\"")], 1, 0.1);
 }
 
+/// The relaxation is a real knob: a higher ω reaches the same tolerance in
+/// fewer iterations over the same dam break.
+#[test]
+fn dfsph_relaxation_trades_iterations() {
+    let iterations = |omega: &str| {
+        let mut s = sim(
+            "dam-break",
+            &[
+                ("solver.method", "\"dfsph\""),
+                ("solver.spacing", "0.04"),
+                ("solver.relaxation", omega),
+            ],
+        );
+        let mut total = 0;
+        while s.time() < 0.3 {
+            s.step().expect("stable");
+            total += s.solver().iterations_last_step();
+        }
+        let d = s.diagnostics();
+        assert!(
+            d.mean_density_error < 0.01,
+            "ω = {omega}: {}",
+            d.mean_density_error
+        );
+        total
+    };
+    let (slow, fast) = (iterations("0.3"), iterations("0.8"));
+    eprintln!("DFSPH iterations to 0.3 s: ω = 0.3 {slow}, ω = 0.8 {fast}");
+    assert!(fast < slow, "ω = 0.8: {fast} iterations, ω = 0.3: {slow}");
+}
+
 /// The tank settles with binned pressure, averaged over `average` seconds
 /// after t = 1.5 − `average`, within 5% (L2) of ρg(H − y) over all bins but the lowest `skip`,
 /// density error below 1% and no flow.

@@ -7,6 +7,7 @@
 #   benches/peers/run.sh                 # 0.5 s simulated, 1 thread each
 #   UNTIL=0.25 THREADS=2 benches/peers/run.sh
 #   SKIP=splishsplash benches/peers/run.sh   # skip a peer (salva, splishsplash)
+#   FLOT_SET="solver.relaxation=0.7" benches/peers/run.sh   # extra flot --set overrides
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
@@ -14,6 +15,9 @@ UNTIL="${UNTIL:-0.5}"
 THREADS="${THREADS:-1}"
 PARTICLES="${PARTICLES:-10000}"
 SKIP="${SKIP:-}"
+# Space-separated PATH=VALUE overrides for every flot run (the peers are not changed).
+flot_sets=()
+for kv in ${FLOT_SET:-}; do flot_sets+=(--set "$kv"); done
 NICE="${NICE:-nice -n 10}"
 # Spacing from the column's area: 1 x 2 / dx^2 = PARTICLES.
 DX="$(python3 -c "import math; print(math.sqrt(2.0 / $PARTICLES))")"
@@ -45,7 +49,7 @@ timed() { # timed NAME CMD... : /usr/bin/time wall/CPU of the whole process into
 for method in dfsph wcsph; do
   echo "== flot $method"
   timed "flot-$method" $NICE "$flot" run dam-break --threads "$THREADS" \
-    --set domain.width=4 --set "solver.spacing=$DX" --set "solver.method=$method" \
+    --set domain.width=4 --set "solver.spacing=$DX" --set "solver.method=$method" "${flot_sets[@]}" \
     --until "$UNTIL" --every "$UNTIL" --out "$out/flot-$method" > "$out/flot-$method.log" 2>&1
 done
 echo "== flot bench sph (WCSPH particle-steps/s, 100 steps)"

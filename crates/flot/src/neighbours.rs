@@ -357,9 +357,9 @@ impl PeriodicImages {
     }
 
     /// The image index ranges to search around `p`: `None` unless `p` lies
-    /// within the search radius of the seam. (`None` rather than empty ranges:
-    /// building and copying five empty ranges for every particle away from the
-    /// seam cost more than the test.)
+    /// within the search radius of the seam. (`None` rather than five empty
+    /// ranges, as for the walls, `sph::Boundary::ranges_near`, where copying
+    /// them for every particle was measured.)
     #[inline(always)]
     pub fn ranges_near(&self, p: Vec2) -> Option<[Range<usize>; 2 * MAX_REACH + 1]> {
         (p.x < self.radius || p.x > self.width - self.radius).then(|| self.grid.neighbour_ranges(p))
@@ -380,7 +380,7 @@ pub fn wrap_x(p: Vec2, width: f32) -> Vec2 {
     Vec2::new(if x >= width { 0.0 } else { x }, p.y)
 }
 
-/// Gathers `src` through `order` into `dst` (dst[k] = src[order[k]]), in
+/// Gathers `src` through `order` into `dst` (`dst[k] = src[order[k]]`), in
 /// parallel chunks.
 pub fn gather<T: Copy + Default + Send + Sync>(src: &[T], order: &[u32], dst: &mut Vec<T>) {
     dst.resize(order.len(), T::default());

@@ -245,13 +245,8 @@ impl SphSolver {
             let blind_warm = matches!(target, Target::Density(_));
             loop {
                 let (v, density) = (&s.v, &s.density);
-                if blind_warm && std::mem::take(&mut warm_pending) {
-                    kappa
-                        .par_iter_mut()
-                        .zip(warm.par_iter())
-                        .with_min_len(MIN_CHUNK)
-                        .for_each(|(k, &w)| *k = 0.5 * w / scale);
-                } else {
+                let sweep = !(blind_warm && warm_pending);
+                if sweep {
                     // Dρᵢ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ + Σ_b m_b vᵢ·∇W_ib, then κᵢ/ρᵢ from eᵢ ≥ 0.
                     let total_error = s.lists.map_sum(kappa, |i, p, ws| {
                         let rate = ws.grad_total.dot(v[i]) - gather_dot(&p, v);
@@ -268,15 +263,22 @@ impl SphSolver {
                     if done || iter >= max_iter {
                         return iter;
                     }
-                    if std::mem::take(&mut warm_pending) {
-                        kappa
-                            .par_iter_mut()
-                            .zip(warm.par_iter())
-                            .with_min_len(MIN_CHUNK)
-                            .for_each(|(k, &w)| *k = if *k > 0.0 { 0.5 * w / scale } else { 0.0 });
-                    } else {
-                        iter += 1;
-                    }
+                }
+                if std::mem::take(&mut warm_pending) {
+                    // Without a sweep, every particle; after one, the compressed ones.
+                    kappa
+                        .par_iter_mut()
+                        .zip(warm.par_iter())
+                        .with_min_len(MIN_CHUNK)
+                        .for_each(|(k, &w)| {
+                            *k = if !sweep || *k > 0.0 {
+                                0.5 * w / scale
+                            } else {
+                                0.0
+                            }
+                        });
+                } else {
+                    iter += 1;
                 }
                 s.pressure
                     .par_iter_mut()

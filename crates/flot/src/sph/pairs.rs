@@ -327,8 +327,8 @@ type Quad = wide::f32x4;
 /// step, their gradients as two [`Quad`]s and `term` giving, for each pair, the
 /// two lanes to multiply with its gradient's x and y. Two 4-lane accumulators
 /// make four partial sums per component (pairs k mod 4), added in a fixed order
-/// at the end: deterministic. Against one scalar gather per pair and
-/// component, this halves the instructions of the DFSPH pressure solves.
+/// at the end: deterministic. Against one scalar multiply-add per pair and
+/// component, the density solve went from 3.95 to 3.8 ms per step (10k dam break).
 #[inline(always)]
 fn gather_quads(p: &Pairs<'_>, term: impl Fn(usize) -> [f32; 2]) -> (Quad, Quad, [f32; 2]) {
     let (j4, g8) = (p.j.chunks_exact(4), p.g.chunks_exact(8));

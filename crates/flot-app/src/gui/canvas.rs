@@ -36,13 +36,16 @@ impl FlotApp {
         let domain = self.state.scene.domain.max();
         let view = canvas_view(rect, domain);
         self.canvas_rect = Some(rect);
-        let ppp = ui.ctx().pixels_per_point();
-
         // Rasterise in pixels, relative to the canvas's top-left corner, when
-        // anything shown changed.
+        // anything shown changed; at most the largest texture the GPU takes on
+        // either side (a 4K or HiDPI canvas can exceed 2048 px, egui's default),
+        // stretched over the canvas then.
+        let max_side = ui.ctx().input(|i| i.max_texture_side).max(1);
+        let ppp = ui.ctx().pixels_per_point();
+        let ppp = ppp.min(max_side as f32 / rect.width().max(rect.height()).max(1.0));
         let (w, h) = (
-            ((rect.width() * ppp).round() as usize).max(1),
-            ((rect.height() * ppp).round() as usize).max(1),
+            ((rect.width() * ppp).round() as usize).clamp(1, max_side),
+            ((rect.height() * ppp).round() as usize).clamp(1, max_side),
         );
         // FLIP scenes have both: particles, or cells on request.
         let particles = self.state.sim.particles().is_some();

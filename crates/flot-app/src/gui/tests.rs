@@ -738,3 +738,34 @@ fn left_drag_attracts_fluid_with_the_stepping_thread() {
     assert!(h.state().state.failure.is_none(), "stays stable");
     assert!(after < 0.9 * before, "pulled in: {before} → {after}");
 }
+
+/// A canvas larger than the GPU's largest texture (a tall window, or HiDPI) is
+/// rasterised at a lower resolution and stretched, not refused: egui panics on
+/// a texture side above `max_texture_side` (2048 here).
+#[test]
+fn a_canvas_taller_than_the_largest_texture_is_drawn() {
+    let mut app = FlotApp::new(
+        AppState::new(small_dam(), "test").expect("valid"),
+        Settings::default(),
+    );
+    app.fixed_dt = Some(1.0 / 60.0);
+    app.settings.show_plots = false;
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(900.0, 2400.0))
+        .with_accessibility_check(false)
+        .build_ui_state(|ui, app: &mut FlotApp| app.show(ui), app);
+    h.step();
+    h.step();
+    let max_side = h.ctx.input(|i| i.max_texture_side);
+    let canvas = h.state().canvas_rect.expect("canvas laid out");
+    assert!(canvas.height() > max_side as f32, "canvas {canvas:?}");
+    let size = h.state().texture.as_ref().expect("texture").size();
+    assert!(
+        size[0] <= max_side && size[1] <= max_side,
+        "texture {size:?}"
+    );
+    assert!(
+        size[1] * 10 >= max_side * 9,
+        "texture {size:?} uses the room it has"
+    );
+}

@@ -1,11 +1,18 @@
 //! Error types: scene/parameter errors (bad input) and simulation errors (instability).
 
+use crate::params::format_number;
+
 /// A scene or parameter value that cannot be used. Every variant names the
 /// dotted TOML path of the offending field, so the user can fix it directly.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SceneError {
     /// A numeric value outside its allowed range (or not finite).
-    #[error("{path} = {value}: out of range, allowed {min} ..= {max}{unit}")]
+    #[error(
+        "{path} = {}: out of range, allowed {} ..= {}{unit}",
+        format_number(*.value, 7),
+        format_number(*.min, 7),
+        format_number(*.max, 7)
+    )]
     OutOfRange {
         /// Dotted path of the field, e.g. `solver.viscosity`.
         path: String,

@@ -74,6 +74,39 @@ pub fn join(prefix: &str, key: &str) -> String {
     }
 }
 
+/// `v` for people: at most `digits` significant digits, trailing zeros
+/// dropped, in exponent form outside 1e-3 ..= 1e6. A field typed 1e-6 is
+/// stored as the f32 9.99999997e-7: its error message reads `1e-6`, not
+/// `0.0000009999999974752427`, and 1e30 is not 31 digits.
+pub fn format_number(v: f64, digits: usize) -> String {
+    let digits = digits.max(1);
+    if !v.is_finite() || v == 0.0 {
+        return format!("{v}");
+    }
+    let a = v.abs();
+    if (1e-3..1e6).contains(&a) {
+        // Round first: 999.96 at 4 digits is 1000, one decimal fewer.
+        let rounded: f64 = format!("{v:.*e}", digits - 1).parse().expect("a float");
+        let magnitude = rounded.abs().log10().floor() as i32;
+        let decimals = (digits as i32 - 1 - magnitude).max(0) as usize;
+        let s = format!("{rounded:.decimals$}");
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    } else {
+        let s = format!("{v:.*e}", digits - 1);
+        let (mantissa, exponent) = s.split_once('e').expect("exponent form");
+        let mantissa = if mantissa.contains('.') {
+            mantissa.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            mantissa
+        };
+        format!("{mantissa}e{exponent}")
+    }
+}
+
 /// Declares a `ParamSpec` for a field of type f32/f64/u32 in one line.
 #[macro_export]
 macro_rules! param {
@@ -118,4 +151,27 @@ macro_rules! param {
             ..$crate::param!($t, $field, $label, $unit, $min, $max, $doc)
         }
     };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::format_number;
+
+    #[test]
+    fn numbers_read_as_typed() {
+        let f = |v: f32| format_number(v as f64, 7);
+        assert_eq!(f(1e-6), "1e-6");
+        assert_eq!(f(1e30), "1e30");
+        assert_eq!(f(0.05), "0.05");
+        assert_eq!(f(-2.5), "-2.5");
+        assert_eq!(f(10.0), "10");
+        assert_eq!(f(1e6), "1e6");
+        assert_eq!(f(123456.7), "123456.7");
+        assert_eq!(format_number(0.0, 4), "0");
+        assert_eq!(format_number(f64::NAN, 4), "NaN");
+        assert_eq!(format_number(2.1289e-5, 4), "2.129e-5");
+        assert_eq!(format_number(999.96, 4), "1000");
+        assert_eq!(format_number(0.0012345, 3), "0.00123");
+        assert_eq!(format_number(1500.0, 2), "1500");
+    }
 }

@@ -7,6 +7,7 @@ use super::state::{Interaction, ToolKind};
 use crate::render::{ColorRange, RenderStyle, ViewTransform, grid, rasterize};
 use eframe::egui::{self, Color32, Pos2, Rect, Sense, Stroke, Vec2 as EVec2};
 use flot::Vec2;
+use flot::params::format_number;
 use web_time::Instant;
 
 /// Margin around the domain inside the canvas (points).
@@ -220,8 +221,8 @@ impl FlotApp {
             font.clone(),
             text,
         );
-        let max = painter.layout_no_wrap(format_value(legend.max), font.clone(), text);
-        let min = painter.layout_no_wrap(format_value(legend.min), font, text);
+        let max = painter.layout_no_wrap(format_number(legend.max as f64, 3), font.clone(), text);
+        let min = painter.layout_no_wrap(format_number(legend.min as f64, 3), font, text);
 
         // A dark backing keeps the legend readable over the fluid.
         let label_x = bar.left() - 6.0;
@@ -304,21 +305,5 @@ pub fn percent(ratio: f64) -> String {
         format!("{p:.1}%")
     } else {
         format!("{p:.2}%")
-    }
-}
-
-/// Compact number for labels: 3 significant digits, scientific when far from 1.
-pub fn format_value(v: f32) -> String {
-    let a = v.abs();
-    if v == 0.0 {
-        "0".to_string()
-    } else if !(1e-3..1e5).contains(&a) {
-        format!("{v:.2e}")
-    } else if a >= 100.0 {
-        format!("{v:.0}")
-    } else if a >= 1.0 {
-        format!("{v:.2}")
-    } else {
-        format!("{v:.4}")
     }
 }

@@ -2,7 +2,7 @@
 //! tool, every parameter of the scene generated from the core's schema, stats.
 
 use super::app::FlotApp;
-use super::canvas::{format_value, percent};
+use super::canvas::percent;
 use crate::render::grid::GridField;
 use crate::render::{ColorField, ColorRange};
 use eframe::egui::{self, Color32};
@@ -10,7 +10,7 @@ use flot::Scene;
 use flot::flip::FlipParams;
 use flot::grid::GridParams;
 use flot::kernels::KernelKind;
-use flot::params::ParamSpec;
+use flot::params::{ParamSpec, format_number};
 use flot::scene::{Domain, RunParams, SolverConfig};
 use flot::sph::{NegativePressure, SphMethod, SphParams, WallMode, WallVelocity};
 
@@ -75,7 +75,7 @@ impl FlotApp {
                 1.0 / self.frame_seconds.max(1e-6),
                 self.state.steps_per_second,
                 d.time,
-                format_value(d.dt as f32),
+                format_number(d.dt, 3),
             ));
             if self.state.paused && self.state.failure.is_none() {
                 ui.colored_label(Color32::from_rgb(255, 210, 120), "paused");
@@ -504,8 +504,8 @@ impl FlotApp {
             let tip = format!(
                 "{}\n{} ..= {} {}\n`{}`{}",
                 spec.doc,
-                spec.min,
-                spec.max,
+                format_number(spec.min, 7),
+                format_number(spec.max, 7),
                 spec.unit,
                 if path.is_empty() { spec.key } else { &path },
                 if deferred {
@@ -542,6 +542,10 @@ impl FlotApp {
                     }
                     if spec.integer {
                         slider = slider.integer();
+                    } else {
+                        // egui's own digits show a zero next to 1e-7 as
+                        // "0.0000000" and 1e-6 as "0.0000010".
+                        slider = slider.custom_formatter(|v, _| format_number(v, 4));
                     }
                     let r = ui.add(slider).on_hover_text(&tip);
                     if deferred {
@@ -604,7 +608,7 @@ impl FlotApp {
                         ),
                     );
                     row("time", format!("{:.4} s", d.time));
-                    row("dt", format!("{} s", format_value(d.dt as f32)));
+                    row("dt", format!("{} s", format_number(d.dt, 3)));
                     row("particles", format!("{}", d.particles));
                     row(
                         "neighbours",

@@ -75,7 +75,7 @@ pub fn join(prefix: &str, key: &str) -> String {
 }
 
 /// `v` for people: at most `digits` significant digits, trailing zeros
-/// dropped, in exponent form outside 1e-3 ..= 1e6. A field typed 1e-6 is
+/// dropped, in exponent form below 1e-3 and from 1e6 up. A field typed 1e-6 is
 /// stored as the f32 9.99999997e-7: its error message reads `1e-6`, not
 /// `0.0000009999999974752427`, and 1e30 is not 31 digits.
 pub fn format_number(v: f64, digits: usize) -> String {

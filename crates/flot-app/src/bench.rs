@@ -71,6 +71,8 @@ struct Report {
     mean_pressure_iterations: f64,
     phases: Vec<(String, f64)>,
     peak_rss_mib: Option<f64>,
+    /// Resident memory gained over the timed steps (KiB, Linux).
+    rss_growth_kib: Option<f64>,
     /// CPU time of the process over the timed loop (Linux): on a loaded machine
     /// wall time overstates the cost, CPU time does not.
     cpu_seconds: Option<f64>,
@@ -88,12 +90,28 @@ fn process_cpu_seconds() -> Option<f64> {
     Some((utime + stime) / 100.0)
 }
 
+/// A memory figure of this process from /proc/self/status (Linux), KiB:
+/// `VmHWM` the peak resident set, `VmRSS` the current one.
+fn status_kib(field: &str) -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with(field))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
 /// Peak resident memory of this process (Linux), MiB.
 fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb / 1024.0)
+    Some(status_kib("VmHWM:")? / 1024.0)
+}
+
+/// Resident memory now (Linux), KiB.
+fn rss_kib() -> Option<f64> {
+    status_kib("VmRSS:")
+}
+
+/// Resident memory gained since `before` (KiB): after the warm-up every
+/// buffer is sized, so a long run should add nothing.
+fn growth_kib(before: Option<f64>) -> Option<f64> {
+    Some(rss_kib()? - before?)
 }
 
 /// The dam break resampled to about `n` particles.
@@ -144,6 +162,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         sim.solver_mut().counters_mut().reset();
         let t0 = sim.time();
         let (mut pairs, mut iterations, mut wall) = (0u64, 0u64, 0.0f64);
+        let rss0 = rss_kib();
         let cpu0 = process_cpu_seconds();
         for _ in 0..args.steps {
             // Only the steps are timed; between them only cheap counters are read
@@ -156,6 +175,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
         // CPU time spans the loop, the counter reads included.
         let cpu = cpu0.and_then(|a| Some(process_cpu_seconds()? - a));
+        let rss_growth_kib = growth_kib(rss0);
         let d = sim.diagnostics();
         let c = sim.solver().counters();
         let steps = args.steps as f64;
@@ -181,6 +201,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 .map(|(n, t)| (n.to_string(), t / steps))
                 .collect(),
             peak_rss_mib: peak_rss_mib(),
+            rss_growth_kib,
             cpu_seconds: cpu,
         })
     })??;
@@ -240,6 +261,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 m,
                 m * 1048576.0 / report.particles as f64
             );
+        }
+        if let Some(g) = report.rss_growth_kib {
+            println!("memory growth   {g:+.0} KiB resident over the timed steps");
         }
         println!("time per step, by phase:");
         for (name, t) in &report.phases {

@@ -250,6 +250,31 @@ fn bench_flip_reports_steps_per_second() {
     );
 }
 
+/// After the warm-up every buffer is sized: 500 more steps add no resident
+/// memory beyond allocator noise (a leak of 2 KB per step, a fifth of one
+/// field of the 2000 particles, would add 1 MB).
+#[test]
+#[cfg(target_os = "linux")]
+fn bench_sph_memory_does_not_grow() {
+    let o = flot(&[
+        "bench",
+        "sph",
+        "--particles",
+        "2000",
+        "--warmup",
+        "50",
+        "--steps",
+        "500",
+        "--threads",
+        "1",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let growth = v["rss_growth_kib"].as_f64().expect("measured on Linux");
+    assert!(growth < 1024.0, "resident memory grew by {growth} KiB");
+}
+
 #[test]
 fn same_seed_same_output() {
     let (a, b) = (tmp("det-a"), tmp("det-b"));

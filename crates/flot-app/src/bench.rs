@@ -114,6 +114,13 @@ fn growth_kib(before: Option<f64>) -> Option<f64> {
     Some(rss_kib()? - before?)
 }
 
+/// The report line of [`growth_kib`].
+fn print_growth(growth: Option<f64>) {
+    if let Some(g) = growth {
+        println!("memory growth   {g:+.0} KiB resident over the timed steps");
+    }
+}
+
 /// The dam break resampled to about `n` particles.
 pub fn dam_break(n: usize) -> Result<Scene> {
     if !(100..=flot::scene::MAX_PARTICLES).contains(&n) {
@@ -262,9 +269,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 m * 1048576.0 / report.particles as f64
             );
         }
-        if let Some(g) = report.rss_growth_kib {
-            println!("memory growth   {g:+.0} KiB resident over the timed steps");
-        }
+        print_growth(report.rss_growth_kib);
         println!("time per step, by phase:");
         for (name, t) in &report.phases {
             println!("  {name:<18} {:8.3} ms", t * 1e3);
@@ -292,6 +297,8 @@ struct GridReport {
     final_max_divergence: f64,
     phases: Vec<(String, f64)>,
     peak_rss_mib: Option<f64>,
+    /// Resident memory gained over the timed steps (KiB, Linux).
+    rss_growth_kib: Option<f64>,
 }
 
 /// `flot bench grid`: the lid-driven cavity at n × n cells and Reynolds number `re`.
@@ -306,7 +313,14 @@ fn run_grid(args: &BenchArgs) -> Result<()> {
     apply_sets(&mut scene, &args.set)?;
     let report = with_threads(args.threads, || -> Result<GridReport> {
         let mut sim = Simulation::new(scene)?;
-        let b = flot::grid::bench(&mut sim, args.warmup, steps)?;
+        // The warm-up here, not in `grid::bench`, so that the memory figure
+        // covers the timed steps only.
+        for _ in 0..args.warmup {
+            sim.step()?;
+        }
+        let rss0 = rss_kib();
+        let b = flot::grid::bench(&mut sim, 0, steps)?;
+        let rss_growth_kib = growth_kib(rss0);
         let projection = match sim.solver_mut().grid_mut() {
             Some(g) => format!("{:?}", g.params().projection),
             None => String::new(),
@@ -333,6 +347,7 @@ fn run_grid(args: &BenchArgs) -> Result<()> {
                 .map(|(name, t)| (name.to_string(), t / steps as f64))
                 .collect(),
             peak_rss_mib: peak_rss_mib(),
+            rss_growth_kib,
         })
     })??;
     if args.json {
@@ -363,6 +378,7 @@ fn run_grid(args: &BenchArgs) -> Result<()> {
     if let Some(m) = r.peak_rss_mib {
         println!("peak memory     {m:.1} MiB");
     }
+    print_growth(r.rss_growth_kib);
     println!("time per step, by phase:");
     for (name, t) in &r.phases {
         println!("  {name:<18} {:8.3} ms", t * 1e3);

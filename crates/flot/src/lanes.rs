@@ -168,14 +168,15 @@ pub type PairOut<const N: usize> = ([Pack; N], [Pack; N], Pack);
 /// Evaluates `pair(i, base, valid)` once for every unordered pair of sorted
 /// particles closer than the grid radius (the forward half-stencil,
 /// [`CellGrid::forward_ranges`]) and adds its two results into `out[k][i]` and
-/// `out[k][j]`. Entries of `out` are added to, not overwritten. Returns the
-/// number of pairs. Positions are read from `lanes` (sorted order).
+/// `out[k][j]`; `None` (a chunk with no pair in it) adds nothing. Entries of
+/// `out` are added to, not overwritten. Returns the number of pairs. Positions
+/// are read from `lanes` (sorted order).
 pub fn symmetric_pass<const N: usize>(
     grid: &CellGrid,
     bands: &[Band],
     lanes: &Lanes,
     out: [&mut [f32]; N],
-    pair: impl Fn(usize, usize, Pack) -> PairOut<N> + Sync,
+    pair: impl Fn(usize, usize, Pack) -> Option<PairOut<N>> + Sync,
 ) -> u64 {
     let pairs = std::sync::atomic::AtomicU64::new(0);
     for_each_band(bands, out, |band, mut view| {
@@ -186,7 +187,9 @@ pub fn symmetric_pass<const N: usize>(
             let mut acc = [Pack::ZERO; N];
             for r in grid.forward_ranges(xi, i) {
                 for_each_chunk(r, |base, valid| {
-                    let (to_i, to_j, ok) = pair(i, base, valid);
+                    let Some((to_i, to_j, ok)) = pair(i, base, valid) else {
+                        return;
+                    };
                     for k in 0..N {
                         acc[k] += to_i[k];
                         add_at(view[k], base - off, to_j[k]);

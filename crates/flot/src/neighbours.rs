@@ -226,17 +226,17 @@ impl CellGrid {
         let r = self.reach;
         let cx0 = cx.saturating_sub(r);
         let cx1 = (cx + r).min(self.nx - 1);
-        std::array::from_fn(|k| {
-            let y = cy + k;
-            if k > r || y >= self.ny {
-                0..0
-            } else if k == 0 {
-                let row = self.row_range(y, cx0, cx1);
-                (i + 1).max(row.start)..row.end
-            } else {
-                self.row_range(y, cx0, cx1)
+        // A loop into a default array, not `std::array::from_fn`: that one was
+        // compiled out of line, 5% of a WCSPH step at 100k particles.
+        let mut out: [Range<usize>; MAX_REACH + 1] = Default::default();
+        let own = self.row_range(cy, cx0, cx1);
+        out[0] = (i + 1).max(own.start)..own.end;
+        for (k, slot) in out.iter_mut().enumerate().take(r + 1).skip(1) {
+            if cy + k < self.ny {
+                *slot = self.row_range(cy + k, cx0, cx1);
             }
-        })
+        }
+        out
     }
 
     /// Bands of `rows` cell rows (at least the reach), bottom to top, with the

@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # Side-by-side peer benchmark: the 2D dam break (1 m x 2 m column, 4 m x 3 m tank,
-# ~10k particles) run with flot (DFSPH and WCSPH), salva2d 0.11 (DFSPHSolver) and
-# SPlisHSPlasH 2.19.0 (pysplishsplash, DFSPH, sim2D), then a table with ratios.
+# ~10k particles) run with flot (DFSPH and WCSPH), salva2d 0.11 (DFSPHSolver),
+# SPlisHSPlasH 2.19.0 (pysplishsplash, DFSPH, sim2D) and PySPH 1.0b2 (its own dam
+# break, WCSPH), then a table with ratios; and WCSPH at 100k particles, flot against
+# PySPH, over the first BIG_STEPS steps.
 # Not part of the default tests. See README.md here.
 #
 #   benches/peers/run.sh                 # 0.5 s simulated, 1 thread each
 #   UNTIL=0.25 THREADS=2 benches/peers/run.sh
-#   SKIP=splishsplash benches/peers/run.sh   # skip a peer (salva, splishsplash)
+#   SKIP="splishsplash pysph" benches/peers/run.sh   # skip peers (salva, splishsplash, pysph)
 #   FLOT_SET="solver.relaxation=0.7" benches/peers/run.sh   # extra flot --set overrides
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -14,6 +16,8 @@ root="$(cd "$here/../.." && pwd)"
 UNTIL="${UNTIL:-0.5}"
 THREADS="${THREADS:-1}"
 PARTICLES="${PARTICLES:-10000}"
+BIG="${BIG:-100000}"         # particles of the WCSPH throughput comparison
+BIG_STEPS="${BIG_STEPS:-100}"
 SKIP="${SKIP:-}"
 # Space-separated PATH=VALUE overrides for every flot run (the peers are not changed).
 flot_sets=()
@@ -21,6 +25,7 @@ for kv in ${FLOT_SET:-}; do flot_sets+=(--set "$kv"); done
 NICE="${NICE:-nice -n 10}"
 # Spacing from the column's area: 1 x 2 / dx^2 = PARTICLES.
 DX="$(python3 -c "import math; print(math.sqrt(2.0 / $PARTICLES))")"
+BIG_DX="$(python3 -c "import math; print(math.sqrt(2.0 / $BIG))")"
 out="$(mktemp -d /tmp/flot-peers.XXXXXX)"
 export RAYON_NUM_THREADS="$THREADS" OMP_NUM_THREADS="$THREADS"
 GLD=/usr/lib/x86_64-linux-gnu/libGLdispatch.so.0
@@ -35,6 +40,12 @@ if [[ " $SKIP " != *" splishsplash "* ]]; then
     python3 -m venv "$here/.venv"
   fi
   "$here/.venv/bin/pip" install -q "pysplishsplash==2.19.0"
+fi
+if [[ " $SKIP " != *" pysph "* ]]; then
+  [[ -x "$here/.venv/bin/python" ]] || python3 -m venv "$here/.venv"
+  # An sdist: Cython builds it (minutes, the first time); PySPH then compiles
+  # each scheme's generated code with the system C compiler, during set-up.
+  "$here/.venv/bin/pip" install -q "pysph==1.0b2"
 fi
 (cd "$root" && $NICE cargo build --release --locked -p flot-app)
 if [[ " $SKIP " != *" salva "* ]]; then
@@ -68,5 +79,17 @@ if [[ " $SKIP " != *" splishsplash "* ]]; then
   LD_PRELOAD="$GLD" timed splishsplash $NICE "$here/.venv/bin/python" "$here/splishsplash.py" \
     --spacing "$DX" --until "$UNTIL" > "$out/splishsplash.log" 2>&1
   tail -n 1 "$out/splishsplash.log" > "$out/splishsplash.json"
+fi
+if [[ " $SKIP " != *" pysph "* ]]; then
+  echo "== PySPH (WCSPH)"
+  timed pysph $NICE "$here/.venv/bin/python" "$here/pysph_peer.py" --spacing "$DX" \
+    --until "$UNTIL" --threads "$THREADS" > "$out/pysph.log" 2>&1
+  tail -n 1 "$out/pysph.log" > "$out/pysph.json"
+  echo "== WCSPH at $BIG particles, $BIG_STEPS steps: flot bench sph, PySPH"
+  $NICE "$flot" bench sph --particles "$BIG" --threads "$THREADS" --set domain.width=4 \
+    --steps "$BIG_STEPS" --json > "$out/flot-bench-wcsph-big.json"
+  $NICE "$here/.venv/bin/python" "$here/pysph_peer.py" --spacing "$BIG_DX" --until 10 \
+    --steps "$BIG_STEPS" --threads "$THREADS" > "$out/pysph-big.log" 2>&1
+  tail -n 1 "$out/pysph-big.log" > "$out/pysph-big.json"
 fi
 python3 "$here/summarize.py" "$out" "$THREADS"

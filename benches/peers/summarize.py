@@ -58,7 +58,7 @@ def main():
             rows.append(flot_run(out, m))
         except (OSError, StopIteration, IndexError, KeyError) as e:
             print("flot %s: no result (%s)" % (m, e))
-    for name in ("salva", "splishsplash"):
+    for name in ("salva", "splishsplash", "pysph"):
         r = load(os.path.join(out, name + ".json"))
         if r is None:
             print("%s: no result (see %s/%s.*)" % (name, out, name))
@@ -120,6 +120,31 @@ def main():
             rc = flot["sim_per_cpu"] / r["sim_per_cpu"] if r["sim_per_cpu"] and flot["sim_per_cpu"] else None
             print("  vs %-45s wall-clock %sx   CPU-time %sx   (front: flot %.2f m, peer %.2f m)"
                   % (r["peer"], fmt(rw, ".2f"), fmt(rc, ".2f"), flot["front"], r["front"]))
+    wc, py = (next((r for r in rows if r["peer"] == p), None) for p in ("flot WCSPH", "PySPH 1.0b2 WCSPH"))
+    if wc and py:
+        print()
+        print("flot WCSPH relative to PySPH WCSPH (> 1: flot faster):")
+        for key, what in (("sim_per_wall", "simulated s per wall s"), ("sim_per_cpu", "simulated s per CPU s"),
+                          ("psteps_per_wall", "particle-steps per wall s"),
+                          ("psteps_per_cpu", "particle-steps per CPU s")):
+            ratio = wc[key] / py[key] if wc[key] and py[key] else None
+            print("  %-26s %sx" % (what, fmt(ratio, ".2f")))
+    big_flot = load(os.path.join(out, "flot-bench-wcsph-big.json"))
+    big_py = load(os.path.join(out, "pysph-big.json"))
+    if big_flot and big_py:
+        py_rate = big_py["particles"] * big_py["steps"] / big_py["wall_seconds"]
+        py_cpu = big_py["particles"] * big_py["steps"] / big_py["cpu_seconds"]
+        fl_rate = big_flot["particle_steps_per_second"]
+        fl_cpu = (big_flot["particles"] * big_flot["steps"] / big_flot["cpu_seconds"]
+                  if big_flot.get("cpu_seconds") else None)
+        print()
+        print("WCSPH at %d (flot) / %d (PySPH) particles, %d / %d steps from rest, %s thread(s):"
+              % (big_flot["particles"], big_py["particles"], big_flot["steps"], big_py["steps"], threads))
+        print("  flot  %.3f M particle-steps per wall s, %s per CPU s"
+              % (fl_rate / 1e6, fmt(fl_cpu and fl_cpu / 1e6, ".3f")))
+        print("  PySPH %.3f M particle-steps per wall s, %.3f per CPU s" % (py_rate / 1e6, py_cpu / 1e6))
+        print("  flot / PySPH: %.2fx wall clock, %sx CPU time"
+              % (fl_rate / py_rate, fmt(fl_cpu and fl_cpu / py_cpu, ".2f")))
     for r in rows:
         extra = {k: r[k] for k in ("wall_particles", "kernel_support", "mean_pressure_iterations",
                                    "mean_divergence_iterations", "process_wall") if r.get(k) is not None}

@@ -959,7 +959,8 @@ impl SphSolver {
                             }
                         }
                     }
-                    (vi.length(), acc[i].length(), bad)
+                    // Squared: one root for the maximum, not two per particle.
+                    (vi.length_squared(), acc[i].length_squared(), bad)
                 })
                 .reduce(
                     || (0.0f32, 0.0f32, None),
@@ -973,8 +974,8 @@ impl SphSolver {
                     },
                 )
         });
-        self.max_speed = vmax;
-        self.max_accel = amax.max(self.gravity.length());
+        self.max_speed = vmax.sqrt();
+        self.max_accel = amax.sqrt().max(self.gravity.length());
         match bad {
             None => Ok(()),
             Some((i, "runaway")) => Err(SimError::RunawayDensity {

@@ -6,7 +6,7 @@
 //! so the 2D normalisation is 6/(πh⁴) and the gradient factor −12/(πh⁴)
 //! (test `kernels_integrate_to_one`).
 
-use crate::lanes::Pack;
+use crate::lanes::Lane;
 use serde::{Deserialize, Serialize};
 use std::f32::consts::PI;
 
@@ -54,9 +54,9 @@ pub trait Kernel: Copy + Send + Sync {
     fn dw(&self, r: f32) -> f32;
     /// [`Kernel::w`] on a pack of distances at once, the same operations lane by lane
     /// (bit-identical results), for the SIMD neighbour loops.
-    fn w_pack(&self, r: Pack) -> Pack;
+    fn w_pack<L: Lane>(&self, r: L) -> L;
     /// [`Kernel::dw`] on a pack of distances at once.
-    fn dw_pack(&self, r: Pack) -> Pack;
+    fn dw_pack<L: Lane>(&self, r: L) -> L;
 }
 
 /// σ(h − r)², σ = 6/(πh⁴).
@@ -92,14 +92,14 @@ impl Kernel for Spiky {
         -2.0 * self.sigma * d
     }
     #[inline(always)]
-    fn w_pack(&self, r: Pack) -> Pack {
-        let d = (Pack::splat(self.h) - r).fast_max(Pack::ZERO);
-        Pack::splat(self.sigma) * d * d
+    fn w_pack<L: Lane>(&self, r: L) -> L {
+        let d = (L::splat(self.h) - r).max(L::ZERO);
+        L::splat(self.sigma) * d * d
     }
     #[inline(always)]
-    fn dw_pack(&self, r: Pack) -> Pack {
-        let d = (Pack::splat(self.h) - r).fast_max(Pack::ZERO);
-        Pack::splat(-2.0 * self.sigma) * d
+    fn dw_pack<L: Lane>(&self, r: L) -> L {
+        let d = (L::splat(self.h) - r).max(L::ZERO);
+        L::splat(-2.0 * self.sigma) * d
     }
 }
 
@@ -144,19 +144,18 @@ impl Kernel for CubicSpline {
         self.sigma * self.inv_l * (3.0 * b * b - 0.75 * a * a)
     }
     #[inline(always)]
-    fn w_pack(&self, r: Pack) -> Pack {
-        let q = r * Pack::splat(self.inv_l);
-        let a = (Pack::splat(2.0) - q).fast_max(Pack::ZERO);
-        let b = (Pack::ONE - q).fast_max(Pack::ZERO);
-        Pack::splat(self.sigma) * (Pack::splat(0.25) * a * a * a - b * b * b)
+    fn w_pack<L: Lane>(&self, r: L) -> L {
+        let q = r * L::splat(self.inv_l);
+        let a = (L::splat(2.0) - q).max(L::ZERO);
+        let b = (L::splat(1.0) - q).max(L::ZERO);
+        L::splat(self.sigma) * (L::splat(0.25) * a * a * a - b * b * b)
     }
     #[inline(always)]
-    fn dw_pack(&self, r: Pack) -> Pack {
-        let q = r * Pack::splat(self.inv_l);
-        let a = (Pack::splat(2.0) - q).fast_max(Pack::ZERO);
-        let b = (Pack::ONE - q).fast_max(Pack::ZERO);
-        Pack::splat(self.sigma * self.inv_l)
-            * (Pack::splat(3.0) * b * b - Pack::splat(0.75) * a * a)
+    fn dw_pack<L: Lane>(&self, r: L) -> L {
+        let q = r * L::splat(self.inv_l);
+        let a = (L::splat(2.0) - q).max(L::ZERO);
+        let b = (L::splat(1.0) - q).max(L::ZERO);
+        L::splat(self.sigma * self.inv_l) * (L::splat(3.0) * b * b - L::splat(0.75) * a * a)
     }
 }
 
@@ -198,23 +197,24 @@ impl Kernel for WendlandC2 {
         -20.0 * self.sigma * self.inv_h * q * t * t * t
     }
     #[inline(always)]
-    fn w_pack(&self, r: Pack) -> Pack {
-        let q = (r * Pack::splat(self.inv_h)).fast_min(Pack::ONE);
-        let t = Pack::ONE - q;
+    fn w_pack<L: Lane>(&self, r: L) -> L {
+        let q = (r * L::splat(self.inv_h)).min(L::splat(1.0));
+        let t = L::splat(1.0) - q;
         let t2 = t * t;
-        Pack::splat(self.sigma) * t2 * t2 * (Pack::ONE + Pack::splat(4.0) * q)
+        L::splat(self.sigma) * t2 * t2 * (L::splat(1.0) + L::splat(4.0) * q)
     }
     #[inline(always)]
-    fn dw_pack(&self, r: Pack) -> Pack {
-        let q = (r * Pack::splat(self.inv_h)).fast_min(Pack::ONE);
-        let t = Pack::ONE - q;
-        Pack::splat(-20.0 * self.sigma * self.inv_h) * q * t * t * t
+    fn dw_pack<L: Lane>(&self, r: L) -> L {
+        let q = (r * L::splat(self.inv_h)).min(L::splat(1.0));
+        let t = L::splat(1.0) - q;
+        L::splat(-20.0 * self.sigma * self.inv_h) * q * t * t * t
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lanes::{Half, Pack};
     use glam::Vec2;
 
     /// Midpoint-rule integral of W over the disc of radius h.
@@ -248,9 +248,17 @@ mod tests {
                 let r: [f32; L] = std::array::from_fn(|l| (c * L + l) as f32 * 1.3 * h / 320.0);
                 let (w, dw) = (k.w_pack(Pack::from(r)), k.dw_pack(Pack::from(r)));
                 let (w, dw) = (w.to_array(), dw.to_array());
+                // The four-lane form of the pair terms' short chunks, too.
+                let r4: [f32; 4] = std::array::from_fn(|l| r[l]);
+                let (w4, dw4) = (k.w_pack(Half::from(r4)), k.dw_pack(Half::from(r4)));
+                let (w4, dw4) = (w4.to_array(), dw4.to_array());
                 for (l, &rl) in r.iter().enumerate() {
                     assert_eq!(w[l].to_bits(), k.w(rl).to_bits(), "w({rl})");
                     assert_eq!(dw[l].to_bits(), k.dw(rl).to_bits(), "dw({rl})");
+                    if l < 4 {
+                        assert_eq!(w4[l].to_bits(), k.w(rl).to_bits(), "w({rl}), 4 lanes");
+                        assert_eq!(dw4[l].to_bits(), k.dw(rl).to_bits(), "dw({rl}), 4 lanes");
+                    }
                 }
             }
         }

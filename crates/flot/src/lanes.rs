@@ -21,6 +21,110 @@ pub type Pack = wide::f32x8;
 /// Candidates per chunk, the width of [`Pack`].
 pub const LANES: usize = 8;
 
+/// Four lanes, one half of a [`Pack`]: a chunk whose real pairs all sit in its
+/// low half (the tail of a cell-row range, most often) is evaluated at this
+/// width, for half the arithmetic.
+pub type Half = wide::f32x4;
+
+/// The operations the pair terms use, for both widths ([`Pack`], [`Half`]), so
+/// that one term is written once and compiled for each.
+pub trait Lane:
+    Copy
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::BitAnd<Output = Self>
+    + std::ops::AddAssign
+{
+    /// All lanes zero.
+    const ZERO: Self;
+    /// `x` in every lane.
+    fn splat(x: f32) -> Self;
+    /// The lanes of a padded field from `base`.
+    fn load(field: &[f32], base: usize) -> Self;
+    /// Lane-wise `self < other`, as a mask.
+    fn lt(self, other: Self) -> Self;
+    /// Lane-wise `self != other`, as a mask.
+    fn ne(self, other: Self) -> Self;
+    /// Lanes of `yes` where the mask `self` is set, of `no` elsewhere.
+    fn select(self, yes: Self, no: Self) -> Self;
+    /// Lane-wise maximum (no NaN handling).
+    fn max(self, other: Self) -> Self;
+    /// Lane-wise minimum (no NaN handling).
+    fn min(self, other: Self) -> Self;
+    /// The hardware estimate of 1/x (12 bits).
+    fn recip_estimate(self) -> Self;
+    /// The hardware estimate of 1/√x (12 bits).
+    fn rsqrt_estimate(self) -> Self;
+    /// Bit `l` set where lane `l` of the mask is.
+    fn bitmask(self) -> u32;
+}
+
+macro_rules! impl_lane {
+    ($t:ty, $n:expr) => {
+        impl Lane for $t {
+            const ZERO: Self = <$t>::ZERO;
+            #[inline(always)]
+            fn splat(x: f32) -> Self {
+                <$t>::splat(x)
+            }
+            #[inline(always)]
+            fn load(field: &[f32], base: usize) -> Self {
+                let chunk: &[f32; $n] = field[base..base + $n]
+                    .try_into()
+                    .expect("fields are padded by LANES");
+                <$t>::from(*chunk)
+            }
+            #[inline(always)]
+            fn lt(self, other: Self) -> Self {
+                self.simd_lt(other)
+            }
+            #[inline(always)]
+            fn ne(self, other: Self) -> Self {
+                self.simd_ne(other)
+            }
+            #[inline(always)]
+            fn select(self, yes: Self, no: Self) -> Self {
+                wide::Select::select(self, yes, no)
+            }
+            #[inline(always)]
+            fn max(self, other: Self) -> Self {
+                self.fast_max(other)
+            }
+            #[inline(always)]
+            fn min(self, other: Self) -> Self {
+                self.fast_min(other)
+            }
+            #[inline(always)]
+            fn recip_estimate(self) -> Self {
+                self.recip()
+            }
+            #[inline(always)]
+            fn rsqrt_estimate(self) -> Self {
+                self.recip_sqrt()
+            }
+            #[inline(always)]
+            fn bitmask(self) -> u32 {
+                self.to_bitmask()
+            }
+        }
+    };
+}
+impl_lane!(Pack, 8);
+impl_lane!(Half, 4);
+
+/// The low half of a pack.
+#[inline(always)]
+pub fn low(p: Pack) -> Half {
+    wide::bytemuck::cast::<Pack, [Half; 2]>(p)[0]
+}
+
+/// A pack of `h` in its low half and zeros in its high half.
+#[inline(always)]
+pub fn widen(h: Half) -> Pack {
+    wide::bytemuck::cast::<[Half; 2], Pack>([h, Half::ZERO])
+}
+
 /// The per-particle fields a neighbour loop reads, as separate arrays in cell
 /// order, each padded with [`LANES`] zeros so that a chunk may run past the end
 /// of the last range.
@@ -224,17 +328,17 @@ fn split_ranges(data: &mut [f32], ranges: impl Iterator<Item = Range<usize>>) ->
 /// Newton–Raphson step, y ← y(3 − xy²)/2. A fifth of the cost of a square root
 /// and a division, which dominate the pair terms otherwise. `x` must be > 0.
 #[inline(always)]
-pub fn rsqrt(x: Pack) -> Pack {
-    let y = x.recip_sqrt();
-    y * (Pack::splat(1.5) - Pack::splat(0.5) * x * y * y)
+pub fn rsqrt<L: Lane>(x: L) -> L {
+    let y = x.rsqrt_estimate();
+    y * (L::splat(1.5) - L::splat(0.5) * x * y * y)
 }
 
 /// 1/x to about 2⁻²² relative: the hardware estimate and one Newton–Raphson
 /// step, y ← y(2 − xy). `x` must be > 0.
 #[inline(always)]
-pub fn recip(x: Pack) -> Pack {
-    let y = x.recip();
-    y * (Pack::splat(2.0) - x * y)
+pub fn recip<L: Lane>(x: L) -> L {
+    let y = x.recip_estimate();
+    y * (L::splat(2.0) - x * y)
 }
 
 /// Sum of the lanes in a fixed order (deterministic).
@@ -295,6 +399,19 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_pack_splits_into_its_low_half_and_widens_back_with_zeros() {
+        let p = Pack::from([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+        assert_eq!(low(p).to_array(), [1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(
+            widen(low(p)).to_array(),
+            [1.0, 2.0, 3.0, 4.0, 0.0, 0.0, 0.0, 0.0]
+        );
+        let mask = Pack::from([1.0, 1.0, 1.0, 9.0, 9.0, 9.0, 9.0, 9.0]).simd_lt(Pack::splat(2.0));
+        assert_eq!(mask.to_bitmask(), 0b111);
+        assert_eq!(Lane::bitmask(low(mask)), 0b111);
     }
 
     #[test]

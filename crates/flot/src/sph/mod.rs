@@ -29,7 +29,9 @@ use crate::counters::Counters;
 use crate::diagnostics::{Diagnostics, density_errors, energies};
 use crate::error::{SceneError, SimError};
 use crate::kernels::{CubicSpline, Kernel, KernelKind, Spiky, WendlandC2};
-use crate::lanes::{Lanes, Pack, for_each_chunk, lane, recip, rsqrt, symmetric_pass, total};
+use crate::lanes::{
+    Half, Lane, Lanes, Pack, for_each_chunk, lane, low, recip, rsqrt, symmetric_pass, total, widen,
+};
 use crate::neighbours::{Band, CellGrid, PeriodicImages, gather, wrap_x};
 use crate::scene::{Domain, Scene, SolverConfig};
 use crate::sim::{ParticleView, PointForce, Solver};
@@ -247,23 +249,36 @@ fn summation_density<K: Kernel>(
     let n = fl.x.len() - crate::lanes::LANES;
     density.clear();
     density.resize(n, 0.0);
-    let h2 = Pack::splat(k.support() * k.support());
-    let tiny = Pack::splat(f32::MIN_POSITIVE);
     let w0 = k.w(0.0);
-    // W over the candidates of one chunk, masked to real neighbours.
-    let kernel = |i: usize, base: usize, valid: Pack, o: &Lanes| {
-        let dx = Pack::splat(fl.x[i]) - lane(&o.x, base);
-        let dy = Pack::splat(fl.y[i]) - lane(&o.y, base);
+    // W over the candidates of one chunk (of either width), masked to real
+    // neighbours, and the mask.
+    fn kernel<L: Lane, K: Kernel>(
+        k: &K,
+        i: usize,
+        base: usize,
+        valid: L,
+        fl: &Lanes,
+        o: &Lanes,
+    ) -> (L, L) {
+        let dx = L::splat(fl.x[i]) - L::load(&o.x, base);
+        let dy = L::splat(fl.y[i]) - L::load(&o.y, base);
         let r2 = dx * dx + dy * dy;
-        let ok = valid & r2.simd_lt(h2);
+        let h = k.support();
+        let ok = valid & r2.lt(L::splat(h * h));
         // r = r²/√r², finite at r = 0.
-        let r = r2 * rsqrt(r2.fast_max(tiny));
-        (ok.select(k.w_pack(r), Pack::ZERO), ok)
-    };
+        let r = r2 * rsqrt(r2.max(L::splat(f32::MIN_POSITIVE)));
+        (ok.select(k.w_pack(r), L::ZERO), ok)
+    }
     let fluid = symmetric_pass(grid, bands, fl, [&mut density[..]], |i, base, valid| {
-        let (w, ok) = kernel(i, base, valid, fl);
         // No early exit on chunks without a neighbour, unlike the force pass:
         // the kernel is cheaper than the test (density 9.8 -> 10.1 ms at 100k).
+        // A range's last chunk of at most four candidates takes four lanes.
+        if valid.to_bitmask() >> 4 == 0 {
+            let (w, ok) = kernel::<Half, K>(k, i, base, low(valid), fl, fl);
+            let (mj, mi) = (Half::load(&fl.m, base), Half::splat(fl.m[i]));
+            return Some(([widen(w * mj)], [widen(w * mi)], widen(ok)));
+        }
+        let (w, ok) = kernel::<Pack, K>(k, i, base, valid, fl, fl);
         Some(([w * lane(&fl.m, base)], [w * Pack::splat(fl.m[i])], ok))
     });
     // Σ m_b W_ib over one-sided neighbours `o` (walls, periodic images) in
@@ -276,7 +291,7 @@ fn summation_density<K: Kernel>(
         let mut hits = 0;
         for r in ranges {
             for_each_chunk(r, |base, valid| {
-                let (w, ok) = kernel(i, base, valid, o);
+                let (w, ok) = kernel::<Pack, K>(k, i, base, valid, fl, o);
                 acc += w * lane(&o.m, base);
                 hits += ok.to_bitmask().count_ones() as u64;
             });
@@ -328,11 +343,11 @@ fn summation_density<K: Kernel>(
 struct ForceTerm<'a, K> {
     k: &'a K,
     fl: &'a Lanes,
-    r2_min: Pack,
+    r2_min: f32,
     h2: Pack,
-    eta2: Pack,
-    half_alpha_c_l: Pack,
-    nu: Pack,
+    eta2: f32,
+    half_alpha_c_l: f32,
+    nu: f32,
 }
 
 impl<'a, K: Kernel> ForceTerm<'a, K> {
@@ -342,13 +357,13 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
         ForceTerm {
             k,
             fl,
-            r2_min: Pack::splat(1e-12 * h * h),
+            r2_min: 1e-12 * h * h,
             h2: Pack::splat(h * h),
-            eta2: Pack::splat(0.01 * l * l),
+            eta2: 0.01 * l * l,
             // Π uses 1/ρ̄ᵢⱼ = 2/(ρᵢ + ρⱼ), taken as ½(1/ρᵢ + 1/ρⱼ): equal to O((Δρ/ρ)²),
             // below 1e-4 in WCSPH, and it saves a division per pair.
-            half_alpha_c_l: Pack::splat(0.5 * alpha * p.effective_sound_speed() * l),
-            nu: Pack::splat(p.viscosity),
+            half_alpha_c_l: 0.5 * alpha * p.effective_sound_speed() * l,
+            nu: p.viscosity,
         }
     }
 
@@ -358,32 +373,48 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
     /// the force phase at 100k particles (one thread) from 16.5 to 13.2 ms: many
     /// chunks of the stencil's outer rows hold no neighbour, and the branch is
     /// cheap next to the term it skips (the density pass, whose kernel is
-    /// cheaper, does not gain from it).
+    /// cheaper, does not gain from it). A chunk whose neighbours all sit in its
+    /// low half (44% of the non-empty ones in the 100k dam break, mostly the
+    /// tails of cell-row ranges) is evaluated on four lanes.
     #[inline(always)]
     fn eval(&self, i: usize, base: usize, valid: Pack, o: &Lanes) -> Option<(Pack, Pack)> {
         let fl = self.fl;
         let dx = Pack::splat(fl.x[i]) - lane(&o.x, base);
         let dy = Pack::splat(fl.y[i]) - lane(&o.y, base);
-        let r2 = dx * dx + dy * dy;
-        if (valid & r2.simd_lt(self.h2)).to_bitmask() == 0 {
+        let near = (valid & (dx * dx + dy * dy).simd_lt(self.h2)).to_bitmask();
+        if near == 0 {
             return None;
         }
+        if near >> 4 == 0 {
+            let (sx, sy) = self.term::<Half>(i, base, low(valid), o);
+            return Some((widen(sx), widen(sy)));
+        }
+        Some(self.term::<Pack>(i, base, valid, o))
+    }
+
+    /// The term on the lanes of `L` from `base`, masked by `valid`.
+    #[inline(always)]
+    fn term<L: Lane>(&self, i: usize, base: usize, valid: L, o: &Lanes) -> (L, L) {
+        let fl = self.fl;
+        let dx = L::splat(fl.x[i]) - L::load(&o.x, base);
+        let dy = L::splat(fl.y[i]) - L::load(&o.y, base);
+        let r2 = dx * dx + dy * dy;
         // One mask, on the kernel factor g, which every term carries: lanes
         // outside the range or at r ≈ 0 (non-finite g) become zero; beyond the
         // support dW/dr is already zero.
-        let ok = valid & self.r2_min.simd_lt(r2);
+        let ok = valid & L::splat(self.r2_min).lt(r2);
         let inv_r = rsqrt(r2);
-        let g = ok.select(self.k.dw_pack(r2 * inv_r) * inv_r, Pack::ZERO);
-        let inv_d = recip(r2 + self.eta2);
-        let vx = Pack::splat(fl.vx[i]) - lane(&o.vx, base);
-        let vy = Pack::splat(fl.vy[i]) - lane(&o.vy, base);
-        let irs = Pack::splat(fl.inv_rho[i]) + lane(&o.inv_rho, base);
-        let mu = (vx * dx + vy * dy).fast_min(Pack::ZERO) * inv_d;
+        let g = ok.select(self.k.dw_pack(r2 * inv_r) * inv_r, L::ZERO);
+        let inv_d = recip(r2 + L::splat(self.eta2));
+        let vx = L::splat(fl.vx[i]) - L::load(&o.vx, base);
+        let vy = L::splat(fl.vy[i]) - L::load(&o.vy, base);
+        let irs = L::splat(fl.inv_rho[i]) + L::load(&o.inv_rho, base);
+        let mu = (vx * dx + vy * dy).min(L::ZERO) * inv_d;
         let coef = g
-            * (Pack::splat(fl.p_over_rho2[i]) + lane(&o.p_over_rho2, base)
-                - self.half_alpha_c_l * mu * irs);
-        let visc = g * self.nu * irs * r2 * inv_d;
-        Some((visc * vx - coef * dx, visc * vy - coef * dy))
+            * (L::splat(fl.p_over_rho2[i]) + L::load(&o.p_over_rho2, base)
+                - L::splat(self.half_alpha_c_l) * mu * irs);
+        let visc = g * L::splat(self.nu) * irs * r2 * inv_d;
+        (visc * vx - coef * dx, visc * vy - coef * dy)
     }
 }
 

@@ -52,8 +52,9 @@ pub trait Kernel: Copy + Send + Sync {
     fn w(&self, r: f32) -> f32;
     /// dW/dr (≤ 0); zero for r ≥ h. ∇ᵢW(xᵢ − xⱼ) = dW/dr · (xᵢ − xⱼ)/r.
     fn dw(&self, r: f32) -> f32;
-    /// [`Kernel::w`] on a pack of distances at once, the same operations lane by lane
-    /// (bit-identical results), for the SIMD neighbour loops.
+    /// [`Kernel::w`] on the lanes of a SIMD pack of distances at once (eight or
+    /// four), the same operations lane by lane (bit-identical results), for the
+    /// SIMD neighbour loops.
     fn w_pack<L: Lane>(&self, r: L) -> L;
     /// [`Kernel::dw`] on a pack of distances at once.
     fn dw_pack<L: Lane>(&self, r: L) -> L;

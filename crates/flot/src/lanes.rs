@@ -44,8 +44,6 @@ pub trait Lane:
     fn load(field: &[f32], base: usize) -> Self;
     /// Lane-wise `self < other`, as a mask.
     fn lt(self, other: Self) -> Self;
-    /// Lane-wise `self != other`, as a mask.
-    fn ne(self, other: Self) -> Self;
     /// Lanes of `yes` where the mask `self` is set, of `no` elsewhere.
     fn select(self, yes: Self, no: Self) -> Self;
     /// Lane-wise maximum (no NaN handling).
@@ -78,10 +76,6 @@ macro_rules! impl_lane {
             #[inline(always)]
             fn lt(self, other: Self) -> Self {
                 self.simd_lt(other)
-            }
-            #[inline(always)]
-            fn ne(self, other: Self) -> Self {
-                self.simd_ne(other)
             }
             #[inline(always)]
             fn select(self, yes: Self, no: Self) -> Self {
@@ -200,10 +194,7 @@ enum Source<'a> {
 /// The chunk of `LANES` values of a padded field that starts at `base`.
 #[inline(always)]
 pub fn lane(field: &[f32], base: usize) -> Pack {
-    let chunk: &[f32; LANES] = field[base..base + LANES]
-        .try_into()
-        .expect("fields are padded by LANES");
-    Pack::from(*chunk)
+    Pack::load(field, base)
 }
 
 /// Calls `f(base, valid)` for each chunk of `range`; lane `l` of the mask

@@ -374,8 +374,8 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
     /// chunks of the stencil's outer rows hold no neighbour, and the branch is
     /// cheap next to the term it skips (the density pass, whose kernel is
     /// cheaper, does not gain from it). A chunk whose neighbours all sit in its
-    /// low half (44% of the non-empty ones in the 100k dam break, mostly the
-    /// tails of cell-row ranges) is evaluated on four lanes.
+    /// low half (39% of the chunks in the 100k dam break, 46% of the non-empty
+    /// ones; mostly the tails of cell-row ranges) is evaluated on four lanes.
     #[inline(always)]
     fn eval(&self, i: usize, base: usize, valid: Pack, o: &Lanes) -> Option<(Pack, Pack)> {
         let fl = self.fl;

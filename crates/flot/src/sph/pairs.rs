@@ -238,9 +238,11 @@ impl PairLists {
                             staging.push(block, base, ok.to_bitmask(), [gx, gy, w, f]);
                         });
                     }
-                    staging.flush(block);
                     let (sx, sy, sq, sw) = (total(sx), total(sy), total(sq), total(sw));
-                    block.start.push(block.j.len() as u32);
+                    // The staged pairs are this particle's last ones: flushed when
+                    // the staging fills, in runs of several particles (one copy
+                    // per particle was 3% of a DFSPH step in memmove).
+                    block.start.push((block.j.len() + staging.len) as u32);
                     let (mut bx, mut by, mut bw, mut bf) =
                         (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
                     // `if let`, not `flatten`: the flattened iterator moved the
@@ -276,6 +278,7 @@ impl PairLists {
                     };
                     *rho = density;
                 }
+                staging.flush(block);
                 block.wall_pairs = wall_hits;
             });
         self.fluid_pairs = self.blocks.iter().map(|b| b.j.len() as u64).sum();

@@ -205,12 +205,14 @@ impl CellGrid {
         let cx1 = (cx + r).min(self.nx - 1);
         let y0 = cy.saturating_sub(r);
         let y1 = (cy + r).min(self.ny - 1);
-        // A loop, not `std::array::from_fn` (see `forward_ranges`).
-        let mut out: [Range<usize>; 2 * MAX_REACH + 1] = Default::default();
-        for (slot, y) in out.iter_mut().zip(y0..=y1) {
-            *slot = self.row_range(y, cx0, cx1);
-        }
-        out
+        std::array::from_fn(|k| {
+            let y = y0 + k;
+            if y <= y1 {
+                self.row_range(y, cx0, cx1)
+            } else {
+                0..0
+            }
+        })
     }
 
     /// The index ranges of the *forward half* of the neighbourhood of sorted

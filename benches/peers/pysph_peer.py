@@ -17,7 +17,6 @@ the spacing asked for.
 import argparse
 import json
 import math
-import os
 import resource
 import sys
 import tempfile

@@ -10,7 +10,8 @@ to --until seconds or --steps steps, the step loop alone timed, one JSON line pr
 
 One change to the example: it sets every particle's h and mass from its module-level
 spacing (dx = 0.03) whatever `--dx` says, so at a finer spacing each particle had
-hundreds of neighbours and 4.5x its mass. Here h = 1.3 dx and m = rho0 dx^2 follow
+hundreds of neighbours and many times its mass
+(4.5x at the 10k spacing, 45x at the 100k one). Here h = 1.3 dx and m = rho0 dx^2 follow
 the spacing asked for.
 """
 

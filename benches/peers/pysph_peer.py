@@ -23,7 +23,8 @@ import sys
 import tempfile
 import time
 
-TANK_W = 4.0
+# PySPH's own tank in dam_break_2d: 4 m x 4 m.
+TANK_W, TANK_H = 4.0, 4.0
 
 
 def cpu_seconds():
@@ -85,7 +86,7 @@ def main():
         # The same measures as flot's and the other peers' (summarize.py).
         "front": max(xs) + h,
         "height_at_left_wall": sum(1 for x in xs if x < 0.1) * (1.0 * 2.0 / n) / 0.1,
-        "inside": sum(1 for x in xs if -h <= x <= TANK_W + h),
+        "inside": sum(1 for x, y in zip(xs, ys) if -h <= x <= TANK_W + h and -h <= y <= TANK_H + h),
         "finite": all(math.isfinite(v) for v in xs + ys),
         "max_density_error": max(abs(r / db.ro - 1.0) for r in fluid.rho),
     }

@@ -239,9 +239,10 @@ impl PairLists {
                         });
                     }
                     let (sx, sy, sq, sw) = (total(sx), total(sy), total(sq), total(sw));
-                    // The staged pairs are this particle's last ones: flushed when
-                    // the staging fills, in runs of several particles (one copy
-                    // per particle was 3% of a DFSPH step in memmove).
+                    // Some of this particle's pairs may still be staged: its end
+                    // counts them. The staging is copied to the lists when it
+                    // fills and at the block's end, not once per particle (that
+                    // was 3% of a DFSPH step in memmove).
                     block.start.push((block.j.len() + staging.len) as u32);
                     let (mut bx, mut by, mut bw, mut bf) =
                         (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);

@@ -170,10 +170,15 @@ impl FlotApp {
                 .default_size(150.0)
                 .show(ui, |ui| self.plots(ui));
         }
-        egui::CentralPanel::default().show(ui, |ui| {
-            // The mouse tool applies to the steps of this frame.
-            self.canvas(ui);
-        });
+        // No fill and no margin: the canvas's picture covers the panel, and
+        // with a software OpenGL driver every pixel painted twice costs a frame
+        // rate (llvmpipe shades each one on the CPU).
+        egui::CentralPanel::default()
+            .frame(egui::Frame::NONE)
+            .show(ui, |ui| {
+                // The mouse tool applies to the steps of this frame.
+                self.canvas(ui);
+            });
         let budget = if self.fixed_dt.is_some() {
             f64::INFINITY
         } else {

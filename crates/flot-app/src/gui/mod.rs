@@ -67,6 +67,10 @@ pub fn run_app(scene: Option<(Scene, String)>, paused: bool) -> anyhow::Result<(
             .with_title("flot")
             .with_inner_size([1280.0, 800.0])
             .with_min_inner_size([480.0, 320.0]),
+        // eframe's dithering adds noise to every pixel in the shader; the
+        // canvas's colours are 8-bit already, and a software OpenGL driver
+        // (llvmpipe) pays for it on the CPU: 27–30 → 32–35 FPS at 100k.
+        dithering: false,
         ..Default::default()
     };
     let mut failure = None;

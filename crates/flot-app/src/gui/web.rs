@@ -23,7 +23,11 @@ pub fn start() {
         let result = eframe::WebRunner::new()
             .start(
                 canvas,
-                eframe::WebOptions::default(),
+                eframe::WebOptions {
+                    // As on native (see `run_app`).
+                    dithering: false,
+                    ..Default::default()
+                },
                 Box::new(|cc| {
                     super::create_app(cc, None, false)
                         .map(|app| Box::new(app) as Box<dyn eframe::App>)

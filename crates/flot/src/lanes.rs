@@ -8,7 +8,7 @@
 //! compiler turns a chunk into a few vector instructions; the lanes are summed in
 //! a fixed order at the end, so results do not depend on the thread count.
 
-use crate::neighbours::{Band, CellGrid};
+use crate::neighbours::Band;
 use glam::Vec2;
 use rayon::prelude::*;
 use std::ops::Range;
@@ -210,21 +210,7 @@ pub fn for_each_chunk(range: Range<usize>, mut f: impl FnMut(usize, Pack)) {
     }
 }
 
-/// Adds the lanes of `v` to `acc[at..at + LANES]`; lanes past the end of `acc`
-/// must be zero (masked).
-#[inline(always)]
-pub fn add_at(acc: &mut [f32], at: usize, v: Pack) {
-    if let Some(chunk) = acc.get_mut(at..at + LANES) {
-        let chunk: &mut [f32; LANES] = chunk.try_into().expect("LANES long");
-        *chunk = (Pack::from(*chunk) + v).to_array();
-    } else {
-        for (a, x) in acc[at..].iter_mut().zip(v.to_array()) {
-            *a += x;
-        }
-    }
-}
-
-/// Runs `f(band, views)` on every band, where `views[k]` is the band's write
+/// Runs `f(b, band, views)` on every band (`b` its index), where `views[k]` is the band's write
 /// range of `acc[k]` (so index `j` is `views[k][j - band.write.start]`). Even
 /// bands run in parallel, then odd ones: same-parity write ranges are disjoint.
 /// The order of additions into any entry is fixed by the bands alone, so the
@@ -232,13 +218,13 @@ pub fn add_at(acc: &mut [f32], at: usize, v: Pack) {
 pub fn for_each_band<const N: usize>(
     bands: &[Band],
     mut acc: [&mut [f32]; N],
-    f: impl Fn(&Band, [&mut [f32]; N]) + Sync,
+    f: impl Fn(usize, &Band, [&mut [f32]; N]) + Sync,
 ) {
     for parity in 0..2 {
-        let mine: Vec<&Band> = bands.iter().skip(parity).step_by(2).collect();
+        let mine: Vec<(usize, &Band)> = bands.iter().enumerate().skip(parity).step_by(2).collect();
         let mut splits = acc
             .each_mut()
-            .map(|a| split_ranges(a, mine.iter().map(|b| b.write.clone())).into_iter());
+            .map(|a| split_ranges(a, mine.iter().map(|(_, b)| b.write.clone())).into_iter());
         let views: Vec<[&mut [f32]; N]> = mine
             .iter()
             .map(|_| {
@@ -249,56 +235,8 @@ pub fn for_each_band<const N: usize>(
             .collect();
         mine.into_par_iter()
             .zip(views)
-            .for_each(|(band, view)| f(band, view));
+            .for_each(|((b, band), view)| f(b, band, view));
     }
-}
-
-/// One evaluation of a symmetric pair pass over a chunk: the `N` values the
-/// particle receives (already weighted by the neighbours' masses, say), the `N`
-/// values each neighbour lane receives, and the mask of the pairs to count
-/// (a constant zero where the caller does not need the count: the counting then
-/// compiles away).
-pub type PairOut<const N: usize> = ([Pack; N], [Pack; N], Pack);
-
-/// Evaluates `pair(i, base, valid)` once for every unordered pair of sorted
-/// particles closer than the grid radius (the forward half-stencil,
-/// [`CellGrid::forward_ranges`]) and adds its two results into `out[k][i]` and
-/// `out[k][j]`; `None` (a chunk with no pair in it) adds nothing. Entries of
-/// `out` are added to, not overwritten. Returns the number of pairs. Positions
-/// are read from `lanes` (sorted order).
-pub fn symmetric_pass<const N: usize>(
-    grid: &CellGrid,
-    bands: &[Band],
-    lanes: &Lanes,
-    out: [&mut [f32]; N],
-    pair: impl Fn(usize, usize, Pack) -> Option<PairOut<N>> + Sync,
-) -> u64 {
-    let pairs = std::sync::atomic::AtomicU64::new(0);
-    for_each_band(bands, out, |band, mut view| {
-        let off = band.write.start;
-        let mut count = 0u64;
-        for i in band.own.clone() {
-            let xi = Vec2::new(lanes.x[i], lanes.y[i]);
-            let mut acc = [Pack::ZERO; N];
-            for r in grid.forward_ranges(xi, i) {
-                for_each_chunk(r, |base, valid| {
-                    let Some((to_i, to_j, ok)) = pair(i, base, valid) else {
-                        return;
-                    };
-                    for k in 0..N {
-                        acc[k] += to_i[k];
-                        add_at(view[k], base - off, to_j[k]);
-                    }
-                    count += ok.to_bitmask().count_ones() as u64;
-                });
-            }
-            for k in 0..N {
-                view[k][i - off] += total(acc[k]);
-            }
-        }
-        pairs.fetch_add(count, std::sync::atomic::Ordering::Relaxed);
-    });
-    pairs.into_inner()
 }
 
 /// Disjoint mutable views of `data` over increasing, non-overlapping ranges.

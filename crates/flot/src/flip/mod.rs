@@ -492,7 +492,7 @@ impl FlipSolver {
                 for_each_band(
                     &bands,
                     [&mut s.disp_x[..], &mut s.disp_y[..]],
-                    |band, [ax, ay]| {
+                    |_, band, [ax, ay]| {
                         let off = band.write.start;
                         for i in band.own.clone() {
                             let xi = x[i];

@@ -3,7 +3,9 @@
 //! One step, as in the seed's list of eight steps:
 //! 1. external forces (gravity, interaction) on velocities;
 //! 2. predicted positions x* = x + v·dt;
-//! 3. neighbour grid on x* (counting sort, storage reordered by cell);
+//! 3. neighbours of x*: a list with a skin over a cell grid (counting sort,
+//!    storage reordered by cell), both rebuilt only when a particle has moved
+//!    half the skin (see `verlet`);
 //! 4. density (self included) and Tait pressure at x*;
 //! 5. pressure and viscous accelerations at x*;
 //! 6. velocity update; 7. position update and wall collisions.
@@ -22,6 +24,7 @@
 mod boundary;
 mod pairs;
 mod params;
+mod verlet;
 
 pub use params::{NegativePressure, SphMethod, SphParams, WallMode, WallVelocity};
 
@@ -30,7 +33,7 @@ use crate::diagnostics::{Diagnostics, density_errors, energies};
 use crate::error::{SceneError, SimError};
 use crate::kernels::{CubicSpline, Kernel, KernelKind, Spiky, WendlandC2};
 use crate::lanes::{
-    Half, Lane, Lanes, Pack, for_each_chunk, lane, low, recip, rsqrt, symmetric_pass, total, widen,
+    Half, Lane, Lanes, Pack, for_each_chunk, lane, low, recip, rsqrt, total, widen,
 };
 use crate::neighbours::{Band, CellGrid, PeriodicImages, gather, wrap_x};
 use crate::scene::{Domain, Scene, SolverConfig};
@@ -39,6 +42,7 @@ use boundary::Boundary;
 use glam::Vec2;
 use rayon::prelude::*;
 use std::ops::Range;
+use verlet::{Quad, Record, VerletList, column, field, records};
 
 const PHASES: &[&str] = &[
     "external forces",
@@ -157,6 +161,8 @@ pub struct SphSolver {
     order: Vec<u32>,
     /// Row bands of the symmetric pair passes, rebuilt with the cell sort.
     bands: Vec<Band>,
+    /// WCSPH: the neighbour list and its gather records.
+    verlet: VerletList,
     scratch_v2: Vec<Vec2>,
     scratch_vv: Vec<(Vec2, Vec2)>,
     scratch_f: Vec<f32>,
@@ -239,7 +245,7 @@ struct PairCount {
 /// eq. 5). Each fluid pair is evaluated once, W being symmetric.
 fn summation_density<K: Kernel>(
     k: &K,
-    grid: &CellGrid,
+    verlet: &VerletList,
     bands: &[Band],
     bnd: &Boundary,
     periodic: Option<&Periodic>,
@@ -250,18 +256,9 @@ fn summation_density<K: Kernel>(
     density.clear();
     density.resize(n, 0.0);
     let w0 = k.w(0.0);
-    // W over the candidates of one chunk (of either width), masked to real
-    // neighbours, and the mask.
-    fn kernel<L: Lane, K: Kernel>(
-        k: &K,
-        i: usize,
-        base: usize,
-        valid: L,
-        fl: &Lanes,
-        o: &Lanes,
-    ) -> (L, L) {
-        let dx = L::splat(fl.x[i]) - L::load(&o.x, base);
-        let dy = L::splat(fl.y[i]) - L::load(&o.y, base);
+    // W of particle i's neighbours at offsets (dx, dy) (of either width),
+    // masked to real neighbours, and the mask.
+    fn kernel_at<L: Lane, K: Kernel>(k: &K, dx: L, dy: L, valid: L) -> (L, L) {
         let r2 = dx * dx + dy * dy;
         let h = k.support();
         let ok = valid & r2.lt(L::splat(h * h));
@@ -269,17 +266,22 @@ fn summation_density<K: Kernel>(
         let r = r2 * rsqrt(r2.max(L::splat(f32::MIN_POSITIVE)));
         (ok.select(k.w_pack(r), L::ZERO), ok)
     }
-    let fluid = symmetric_pass(grid, bands, fl, [&mut density[..]], |i, base, valid| {
-        // No early exit on chunks without a neighbour, unlike the force pass:
-        // the kernel is cheaper than the test (density 9.8 -> 10.1 ms at 100k).
-        // A range's last chunk of at most four candidates takes four lanes.
-        if valid.to_bitmask() >> 4 == 0 {
-            let (w, ok) = kernel::<Half, K>(k, i, base, low(valid), fl, fl);
-            let (mj, mi) = (Half::load(&fl.m, base), Half::splat(fl.m[i]));
-            return Some(([widen(w * mj)], [widen(w * mi)], widen(ok)));
-        }
-        let (w, ok) = kernel::<Pack, K>(k, i, base, valid, fl, fl);
-        Some(([w * lane(&fl.m, base)], [w * Pack::splat(fl.m[i])], ok))
+    let kernel = |i: usize, base: usize, valid: Pack, o: &Lanes| {
+        let dx = Pack::splat(fl.x[i]) - lane(&o.x, base);
+        let dy = Pack::splat(fl.y[i]) - lane(&o.y, base);
+        kernel_at(k, dx, dy, valid)
+    };
+    let rec = &verlet.rec;
+    let fluid = verlet.symmetric_pass(bands, [&mut density[..]], |me, j, valid| {
+        let r = records(rec, j);
+        let dx = Quad::splat(me[field::X]) - column(&r, field::X);
+        let dy = Quad::splat(me[field::Y]) - column(&r, field::Y);
+        let (w, ok) = kernel_at(k, dx, dy, valid);
+        (
+            [w * column(&r, field::M)],
+            [w * Quad::splat(me[field::M])],
+            ok,
+        )
     });
     // Σ m_b W_ib over one-sided neighbours `o` (walls, periodic images) in
     // `ranges` of particle i, and how many there were.
@@ -291,7 +293,7 @@ fn summation_density<K: Kernel>(
         let mut hits = 0;
         for r in ranges {
             for_each_chunk(r, |base, valid| {
-                let (w, ok) = kernel::<Pack, K>(k, i, base, valid, fl, o);
+                let (w, ok) = kernel(i, base, valid, o);
                 acc += w * lane(&o.m, base);
                 hits += ok.to_bitmask().count_ones() as u64;
             });
@@ -340,6 +342,16 @@ fn summation_density<K: Kernel>(
 /// velocity, so they take part in the artificial viscosity (as DualSPHysics does:
 /// a numerical wall friction) and in no-slip.
 /// One term for the fluid pass and the one-sided wall and image passes.
+/// The neighbours' fields a force term reads, as lanes.
+struct Neighbours<L> {
+    x: L,
+    y: L,
+    vx: L,
+    vy: L,
+    inv_rho: L,
+    p_over_rho2: L,
+}
+
 struct ForceTerm<'a, K> {
     k: &'a K,
     fl: &'a Lanes,
@@ -395,9 +407,46 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
     /// The term on the lanes of `L` from `base`, masked by `valid`.
     #[inline(always)]
     fn term<L: Lane>(&self, i: usize, base: usize, valid: L, o: &Lanes) -> (L, L) {
+        let nb = Neighbours {
+            x: L::load(&o.x, base),
+            y: L::load(&o.y, base),
+            vx: L::load(&o.vx, base),
+            vy: L::load(&o.vy, base),
+            inv_rho: L::load(&o.inv_rho, base),
+            p_over_rho2: L::load(&o.p_over_rho2, base),
+        };
         let fl = self.fl;
-        let dx = L::splat(fl.x[i]) - L::load(&o.x, base);
-        let dy = L::splat(fl.y[i]) - L::load(&o.y, base);
+        let mut me = [0.0; 8];
+        me[field::X] = fl.x[i];
+        me[field::Y] = fl.y[i];
+        me[field::VX] = fl.vx[i];
+        me[field::VY] = fl.vy[i];
+        me[field::INV_RHO] = fl.inv_rho[i];
+        me[field::P_OVER_RHO2] = fl.p_over_rho2[i];
+        self.term_with(&me, valid, nb)
+    }
+
+    /// The term of the particle with record `me` against four list neighbours'
+    /// records, masked by `valid`.
+    #[inline(always)]
+    fn term_records(&self, me: &Record, valid: Quad, r: &[&Record; 4]) -> (Quad, Quad) {
+        let nb = Neighbours {
+            x: column(r, field::X),
+            y: column(r, field::Y),
+            vx: column(r, field::VX),
+            vy: column(r, field::VY),
+            inv_rho: column(r, field::INV_RHO),
+            p_over_rho2: column(r, field::P_OVER_RHO2),
+        };
+        self.term_with(me, valid, nb)
+    }
+
+    /// The term of the particle with record `me` against the neighbours `nb`,
+    /// masked by `valid`.
+    #[inline(always)]
+    fn term_with<L: Lane>(&self, me: &Record, valid: L, nb: Neighbours<L>) -> (L, L) {
+        let dx = L::splat(me[field::X]) - nb.x;
+        let dy = L::splat(me[field::Y]) - nb.y;
         let r2 = dx * dx + dy * dy;
         // One mask, on the kernel factor g, which every term carries: lanes
         // outside the range or at r ≈ 0 (non-finite g) become zero; beyond the
@@ -406,12 +455,12 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
         let inv_r = rsqrt(r2);
         let g = ok.select(self.k.dw_pack(r2 * inv_r) * inv_r, L::ZERO);
         let inv_d = recip(r2 + L::splat(self.eta2));
-        let vx = L::splat(fl.vx[i]) - L::load(&o.vx, base);
-        let vy = L::splat(fl.vy[i]) - L::load(&o.vy, base);
-        let irs = L::splat(fl.inv_rho[i]) + L::load(&o.inv_rho, base);
+        let vx = L::splat(me[field::VX]) - nb.vx;
+        let vy = L::splat(me[field::VY]) - nb.vy;
+        let irs = L::splat(me[field::INV_RHO]) + nb.inv_rho;
         let mu = (vx * dx + vy * dy).min(L::ZERO) * inv_d;
         let coef = g
-            * (L::splat(fl.p_over_rho2[i]) + L::load(&o.p_over_rho2, base)
+            * (L::splat(me[field::P_OVER_RHO2]) + nb.p_over_rho2
                 - L::splat(self.half_alpha_c_l) * mu * irs);
         let visc = g * L::splat(self.nu) * irs * r2 * inv_d;
         (visc * vx - coef * dx, visc * vy - coef * dy)
@@ -470,7 +519,14 @@ impl SphSolver {
             WallMode::Clamp => Boundary::empty(&domain, h),
         };
         let pad = Vec2::splat(h);
-        let grid = CellGrid::subdivided(-pad, domain.max() + pad, h, GRID_SUB);
+        // Periodic scenes rebuild their images, hence the list, every step:
+        // no skin there.
+        let radius = if params.periodic_x {
+            h
+        } else {
+            params.search_radius()
+        };
+        let grid = CellGrid::subdivided(-pad, domain.max() + pad, radius, GRID_SUB);
         let periodic = params.periodic_x.then(|| {
             for p in &mut x {
                 *p = wrap_x(*p, domain.width);
@@ -511,6 +567,7 @@ impl SphSolver {
             scratch_b: Vec::new(),
             order: Vec::with_capacity(n),
             bands: Vec::new(),
+            verlet: VerletList::default(),
             scratch_v2: Vec::with_capacity(n),
             scratch_vv: Vec::new(),
             scratch_f: Vec::with_capacity(n),
@@ -606,7 +663,7 @@ impl SphSolver {
         self.counters.begin_step();
         self.external_forces(dt);
         self.predict(dt);
-        self.sort_by_cell(2);
+        self.neighbour_list(2);
         with_kernel!(self.params.kernel, self.params.support_radius(), |k| {
             self.density_and_pressure(&k);
             self.wall_pressure(&k);
@@ -671,6 +728,27 @@ impl SphSolver {
         });
     }
 
+    /// Step 3 (WCSPH): the neighbour list at x* ([`VerletList`]): when it is
+    /// stale, the cell sort and a new list; else only the fields of x* and v
+    /// for the passes, in the order of the last sort.
+    fn neighbour_list(&mut self, phase: usize) {
+        let half_skin = 0.5 * (self.grid.radius() - self.params.support_radius());
+        if self.periodic.is_some() || self.verlet.stale(&self.x_pred, half_skin) {
+            self.sort_by_cell(phase);
+            let s = &mut *self;
+            s.counters.time(phase, || {
+                s.verlet.build(&s.grid, &s.bands, &s.lanes, &s.x_pred);
+            });
+        } else {
+            let s = &mut *self;
+            s.counters
+                .time(phase, || s.lanes.load(&s.x_pred, &s.v, &s.mass));
+        }
+        let s = &mut *self;
+        s.counters
+            .time(phase, || s.verlet.load_records(&s.lanes, s.x.len()));
+    }
+
     /// Step 3: counting sort by cell of x*, then every array is gathered in cell order.
     fn sort_by_cell(&mut self, phase: usize) {
         let s = &mut *self;
@@ -731,7 +809,7 @@ impl SphSolver {
         let pairs = s.counters.time(3, || {
             let pairs = summation_density(
                 k,
-                &s.grid,
+                &s.verlet,
                 &s.bands,
                 &s.boundary,
                 s.periodic.as_ref(),
@@ -744,8 +822,9 @@ impl SphSolver {
                 .zip(s.density.par_iter())
                 .zip(s.lanes.p_over_rho2[..n].par_iter_mut())
                 .zip(s.lanes.inv_rho[..n].par_iter_mut())
+                .zip(s.verlet.rec.par_iter_mut())
                 .with_min_len(MIN_CHUNK)
-                .for_each(|(((pr, &rho), pr2), irho)| {
+                .for_each(|((((pr, &rho), pr2), irho), rec)| {
                     let mut pi = b * (tait_power(rho / rho0) - 1.0);
                     if clamp {
                         pi = pi.max(0.0);
@@ -753,6 +832,8 @@ impl SphSolver {
                     *pr = pi;
                     *pr2 = pi / (rho * rho);
                     *irho = 1.0 / rho;
+                    rec[field::P_OVER_RHO2] = *pr2;
+                    rec[field::INV_RHO] = *irho;
                 });
             if let Some(per) = &mut s.periodic {
                 per.refresh(&s.lanes);
@@ -849,7 +930,7 @@ impl SphSolver {
     /// the same symmetric pressure term with their extrapolated pressure, and no-slip friction.
     fn accelerations<K: Kernel>(&mut self, k: &K, phase: usize, alpha: f32) {
         let n = self.x.len();
-        let (grid, bnd, fl) = (&self.grid, &self.boundary, &self.lanes);
+        let (bnd, fl) = (&self.boundary, &self.lanes);
         let per = self.periodic.as_ref();
         let p = &self.params;
         let term = ForceTerm::new(k, fl, p, alpha);
@@ -873,21 +954,16 @@ impl SphSolver {
         self.accel_x.resize(n, 0.0);
         self.accel_y.clear();
         self.accel_y.resize(n, 0.0);
-        let bands = &self.bands;
+        let (bands, verlet) = (&self.bands, &self.verlet);
         let (ax_all, ay_all, accel) = (&mut self.accel_x, &mut self.accel_y, &mut self.accel);
         self.counters.time(phase, || {
-            symmetric_pass(
-                grid,
-                bands,
-                fl,
-                [&mut ax_all[..], &mut ay_all[..]],
-                |i, base, valid| {
-                    let (sx, sy) = term.eval(i, base, valid, fl)?;
-                    let (mj, mi) = (lane(&fl.m, base), Pack::splat(fl.m[i]));
-                    // Pairs are counted by the density pass: no mask to count here.
-                    Some(([mj * sx, mj * sy], [-(mi * sx), -(mi * sy)], Pack::ZERO))
-                },
-            );
+            verlet.symmetric_pass(bands, [&mut ax_all[..], &mut ay_all[..]], |me, j, valid| {
+                let r = records(&verlet.rec, j);
+                let (sx, sy) = term.term_records(me, valid, &r);
+                let (mj, mi) = (column(&r, field::M), Quad::splat(me[field::M]));
+                // Pairs are counted by the density pass: no mask to count here.
+                ([mj * sx, mj * sy], [-(mi * sx), -(mi * sy)], Quad::ZERO)
+            });
             accel.clear();
             accel.par_extend(
                 ax_all
@@ -1046,6 +1122,7 @@ impl SphSolver {
             self.step = b.step;
             self.max_speed = self.v.iter().map(|v| v.length()).fold(0.0, f32::max);
             self.dfsph_ready = false;
+            self.verlet.valid = false;
             self.warm.clear();
         }
     }
@@ -1053,6 +1130,7 @@ impl SphSolver {
     fn resize_derived(&mut self) {
         let n = self.x.len();
         self.dfsph_ready = false;
+        self.verlet.valid = false;
         self.warm.clear();
         self.density.resize(n, self.params.rest_density);
         self.pressure.resize(n, 0.0);
@@ -1247,6 +1325,7 @@ impl Solver for SphSolver {
             || p.rest_density != self.params.rest_density
             || p.method != self.params.method
             || p.periodic_x != self.params.periodic_x
+            || p.neighbour_skin != self.params.neighbour_skin
             || scene.domain != self.domain;
         if rebuild {
             return false;

@@ -115,6 +115,11 @@ pub struct SphParams {
     pub periodic_x: bool,
     /// Velocity of the wall particles in the viscous terms. Default `zero`.
     pub wall_velocity: WallVelocity,
+    /// WCSPH: skin of the neighbour list, as a fraction of h, 0 ..= 1: the list
+    /// holds the pairs closer than h(1 + skin) and is rebuilt (with the sort by
+    /// cell) only once a particle has moved skin·h/2 since the last build; 0
+    /// rebuilds it every step. Default 0.1.
+    pub neighbour_skin: f32,
 }
 
 /// The velocity wall particles carry into the viscous terms (laminar and Π).
@@ -158,6 +163,7 @@ impl Default for SphParams {
             relaxation: 0.5,
             periodic_x: false,
             wall_velocity: WallVelocity::Zero,
+            neighbour_skin: 0.1,
         }
     }
 }
@@ -166,7 +172,7 @@ impl SphParams {
     /// Schema of every numeric parameter.
     pub fn specs() -> &'static [ParamSpec<SphParams>] {
         use crate::param;
-        static S: [ParamSpec<SphParams>; 18] = [
+        static S: [ParamSpec<SphParams>; 19] = [
             param!(
                 SphParams,
                 spacing,
@@ -273,6 +279,15 @@ impl SphParams {
             ),
             param!(
                 SphParams,
+                neighbour_skin,
+                "neighbour skin",
+                "h",
+                0.0,
+                1.0,
+                "WCSPH: the neighbour list holds pairs within h(1 + skin) and is rebuilt once a particle has moved skin·h/2; 0 rebuilds it every step."
+            ),
+            param!(
+                SphParams,
                 max_dt,
                 "max dt",
                 "s",
@@ -366,6 +381,15 @@ impl SphParams {
     /// Kernel support radius h = smoothing_ratio · spacing (m).
     pub fn support_radius(&self) -> f32 {
         self.smoothing_ratio * self.spacing
+    }
+
+    /// Radius of the fluid's neighbour grid (m): h, widened by the WCSPH
+    /// neighbour list's skin (DFSPH builds its own lists every step).
+    pub fn search_radius(&self) -> f32 {
+        match self.method {
+            SphMethod::Wcsph => self.support_radius() * (1.0 + self.neighbour_skin),
+            SphMethod::Dfsph => self.support_radius(),
+        }
     }
 
     /// Fills the sound speed: derived from k = pressure_coefficient when that is

@@ -178,6 +178,57 @@ fn violent_scene_stays_in_domain_finite_and_conserves_mass() {
     }
 }
 
+/// The neighbour list kept over several steps (`verlet`) must still hold every
+/// pair closer than h: on each step that reuses it, every density, from the
+/// list, equals the brute-force sum over all particle pairs and wall particles
+/// at the same predicted positions. (Letting particles move 2·skin·h before a
+/// rebuild, four times the limit, fails this at step 63.)
+#[test]
+fn neighbour_list_keeps_every_pair_between_rebuilds() {
+    // The seed's random initialisation: overlapping particles fly apart, with
+    // large relative velocities, then slosh.
+    let scene = Scene::builtin("random").expect("built-in scene");
+    let mut s = SphSolver::new(&scene).expect("builds");
+    let k = CubicSpline::new(s.params.support_radius());
+    let h = k.support();
+    let (steps, mut checked) = (1500, 0);
+    for step in 0..steps {
+        let builds = s.verlet.builds;
+        s.try_step(f64::INFINITY).expect("stable");
+        // Steps that rebuilt the list have nothing to prove; every third of the
+        // others is checked (brute force is O(n²)).
+        if s.verlet.builds != builds || step % 3 != 0 {
+            continue;
+        }
+        let (x, m) = (&s.x_pred, &s.mass);
+        let nb = s.boundary.x.len();
+        let (bx, bm) = (&s.boundary.x, &s.boundary.lanes.m[..nb]);
+        for i in 0..x.len() {
+            let mut rho = 0.0f64;
+            for (j, &xj) in x.iter().enumerate() {
+                let r = (x[i] - xj).length();
+                if r < h {
+                    rho += (m[j] * k.w(r)) as f64;
+                }
+            }
+            for (b, &xb) in bx.iter().enumerate() {
+                let r = (x[i] - xb).length();
+                if r < h {
+                    rho += (bm[b] * k.w(r)) as f64;
+                }
+            }
+            let err = (s.density[i] as f64 - rho).abs() / rho;
+            assert!(
+                err < 1e-5,
+                "step {step}, particle {i}: list {} against brute force {rho}",
+                s.density[i]
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked >= 50, "only {checked} steps reused the list");
+}
+
 #[test]
 fn same_seed_gives_identical_output() {
     let run = || {

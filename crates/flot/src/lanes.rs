@@ -33,6 +33,7 @@ pub trait Lane:
     + std::ops::Add<Output = Self>
     + std::ops::Sub<Output = Self>
     + std::ops::Mul<Output = Self>
+    + std::ops::Neg<Output = Self>
     + std::ops::BitAnd<Output = Self>
     + std::ops::AddAssign
 {
@@ -56,6 +57,14 @@ pub trait Lane:
     fn rsqrt_estimate(self) -> Self;
     /// Bit `l` set where lane `l` of the mask is.
     fn bitmask(self) -> u32;
+    /// Lanes 0, 1, …: the lane index as f32.
+    fn index() -> Self;
+    /// Lane `l` from `f(l)` (a gather, from records for instance).
+    fn from_fn(f: impl FnMut(usize) -> f32) -> Self;
+    /// Calls `f(l, x)` for each lane `l` holding `x`.
+    fn each(self, f: impl FnMut(usize, f32));
+    /// Sum of the lanes in a fixed order (deterministic).
+    fn sum(self) -> f32;
 }
 
 macro_rules! impl_lane {
@@ -100,6 +109,32 @@ macro_rules! impl_lane {
             #[inline(always)]
             fn bitmask(self) -> u32 {
                 self.to_bitmask()
+            }
+            #[inline(always)]
+            fn index() -> Self {
+                Self::from_fn(|l| l as f32)
+            }
+            #[inline(always)]
+            fn from_fn(f: impl FnMut(usize) -> f32) -> Self {
+                <$t>::from(std::array::from_fn::<f32, $n, _>(f))
+            }
+            #[inline(always)]
+            fn each(self, mut f: impl FnMut(usize, f32)) {
+                for (l, x) in self.to_array().into_iter().enumerate() {
+                    f(l, x);
+                }
+            }
+            #[inline(always)]
+            fn sum(self) -> f32 {
+                let mut s = self.to_array();
+                let mut w = $n / 2;
+                while w > 0 {
+                    for l in 0..w {
+                        s[l] += s[l + w];
+                    }
+                    w /= 2;
+                }
+                s[0]
             }
         }
     };
@@ -270,18 +305,10 @@ pub fn recip<L: Lane>(x: L) -> L {
     y * (L::splat(2.0) - x * y)
 }
 
-/// Sum of the lanes in a fixed order (deterministic).
+/// Sum of the lanes of a pack in a fixed order (deterministic).
 #[inline(always)]
 pub fn total(acc: Pack) -> f32 {
-    let mut s = acc.to_array();
-    let mut w = LANES / 2;
-    while w > 0 {
-        for l in 0..w {
-            s[l] += s[l + w];
-        }
-        w /= 2;
-    }
-    s[0]
+    acc.sum()
 }
 
 #[cfg(test)]

@@ -42,7 +42,7 @@ use boundary::Boundary;
 use glam::Vec2;
 use rayon::prelude::*;
 use std::ops::Range;
-use verlet::{Quad, Record, VerletList, column, field, records};
+use verlet::{ListTerm, Record, VerletList, column, field};
 
 const PHASES: &[&str] = &[
     "external forces",
@@ -271,18 +271,28 @@ fn summation_density<K: Kernel>(
         let dy = Pack::splat(fl.y[i]) - lane(&o.y, base);
         kernel_at(k, dx, dy, valid)
     };
-    let rec = &verlet.rec;
-    let fluid = verlet.symmetric_pass(bands, [&mut density[..]], |me, j, valid| {
-        let r = records(rec, j);
-        let dx = Quad::splat(me[field::X]) - column(&r, field::X);
-        let dy = Quad::splat(me[field::Y]) - column(&r, field::Y);
-        let (w, ok) = kernel_at(k, dx, dy, valid);
-        (
-            [w * column(&r, field::M)],
-            [w * Quad::splat(me[field::M])],
-            ok,
-        )
-    });
+    /// ρᵢ += mⱼW, ρⱼ += mᵢW over list pairs.
+    struct Summation<'a, K>(&'a K);
+    impl<K: Kernel> ListTerm<1> for Summation<'_, K> {
+        #[inline(always)]
+        fn eval<L: Lane>(
+            &self,
+            me: &Record,
+            rec: &[Record],
+            js: &[u32],
+            valid: L,
+        ) -> ([L; 1], [L; 1], L) {
+            let dx = L::splat(me[field::X]) - column(rec, js, field::X);
+            let dy = L::splat(me[field::Y]) - column(rec, js, field::Y);
+            let (w, ok) = kernel_at(self.0, dx, dy, valid);
+            (
+                [w * column(rec, js, field::M)],
+                [w * L::splat(me[field::M])],
+                ok,
+            )
+        }
+    }
+    let fluid = verlet.symmetric_pass(bands, [&mut density[..]], &Summation(k));
     // Σ m_b W_ib over one-sided neighbours `o` (walls, periodic images) in
     // `ranges` of particle i, and how many there were.
     // Called only where there are ranges: the closure is compiled out of line,
@@ -426,17 +436,17 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
         self.term_with(&me, valid, nb)
     }
 
-    /// The term of the particle with record `me` against four list neighbours'
-    /// records, masked by `valid`.
+    /// The term of the particle with record `me` against the list neighbours
+    /// `js` (records `rec`), masked by `valid`.
     #[inline(always)]
-    fn term_records(&self, me: &Record, valid: Quad, r: &[&Record; 4]) -> (Quad, Quad) {
+    fn term_list<L: Lane>(&self, me: &Record, rec: &[Record], js: &[u32], valid: L) -> (L, L) {
         let nb = Neighbours {
-            x: column(r, field::X),
-            y: column(r, field::Y),
-            vx: column(r, field::VX),
-            vy: column(r, field::VY),
-            inv_rho: column(r, field::INV_RHO),
-            p_over_rho2: column(r, field::P_OVER_RHO2),
+            x: column(rec, js, field::X),
+            y: column(rec, js, field::Y),
+            vx: column(rec, js, field::VX),
+            vy: column(rec, js, field::VY),
+            inv_rho: column(rec, js, field::INV_RHO),
+            p_over_rho2: column(rec, js, field::P_OVER_RHO2),
         };
         self.term_with(me, valid, nb)
     }
@@ -464,6 +474,22 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
                 - L::splat(self.half_alpha_c_l) * mu * irs);
         let visc = g * L::splat(self.nu) * irs * r2 * inv_d;
         (visc * vx - coef * dx, visc * vy - coef * dy)
+    }
+}
+
+impl<K: Kernel> ListTerm<2> for ForceTerm<'_, K> {
+    #[inline(always)]
+    fn eval<L: Lane>(
+        &self,
+        me: &Record,
+        rec: &[Record],
+        js: &[u32],
+        valid: L,
+    ) -> ([L; 2], [L; 2], L) {
+        let (sx, sy) = self.term_list(me, rec, js, valid);
+        let (mj, mi) = (column::<L>(rec, js, field::M), L::splat(me[field::M]));
+        // Pairs are counted by the density pass: no mask to count here.
+        ([mj * sx, mj * sy], [-(mi * sx), -(mi * sy)], L::ZERO)
     }
 }
 
@@ -957,13 +983,7 @@ impl SphSolver {
         let (bands, verlet) = (&self.bands, &self.verlet);
         let (ax_all, ay_all, accel) = (&mut self.accel_x, &mut self.accel_y, &mut self.accel);
         self.counters.time(phase, || {
-            verlet.symmetric_pass(bands, [&mut ax_all[..], &mut ay_all[..]], |me, j, valid| {
-                let r = records(&verlet.rec, j);
-                let (sx, sy) = term.term_records(me, valid, &r);
-                let (mj, mi) = (column(&r, field::M), Quad::splat(me[field::M]));
-                // Pairs are counted by the density pass: no mask to count here.
-                ([mj * sx, mj * sy], [-(mi * sx), -(mi * sy)], Quad::ZERO)
-            });
+            verlet.symmetric_pass(bands, [&mut ax_all[..], &mut ay_all[..]], &term);
             accel.clear();
             accel.par_extend(
                 ax_all

@@ -75,11 +75,20 @@ pub(super) struct VerletList {
     pub builds: u64,
 }
 
-/// One evaluation of a list pass over four pairs: what particle i receives,
-/// what each neighbour lane receives, and the mask of the pairs to count (a
-/// constant zero where the caller does not need the count: it then compiles
-/// away).
-pub(super) type QuadOut<const N: usize> = ([Quad; N], [Quad; N], Quad);
+/// A symmetric pair term over list neighbours, for lanes of either width.
+pub(super) trait ListTerm<const N: usize>: Sync {
+    /// What the particle with record `me` receives and what each neighbour
+    /// lane (records `rec[js[l]]`, see [`column`]) receives, and the mask of
+    /// the pairs to count (a constant zero where the caller does not need the
+    /// count: it then compiles away); `valid` marks the lanes that are real pairs.
+    fn eval<L: Lane>(
+        &self,
+        me: &Record,
+        rec: &[Record],
+        js: &[u32],
+        valid: L,
+    ) -> ([L; N], [L; N], L);
+}
 
 impl VerletList {
     /// Whether the lists must be rebuilt before a step at predicted positions
@@ -154,49 +163,40 @@ impl VerletList {
             });
     }
 
-    /// Evaluates `pair(me, js, valid)` for every list pair, four at a time (`me`
-    /// the record of particle i, `js` the neighbours' sorted indices, `valid`
-    /// the lanes that are real pairs),
-    /// and adds its two results into `out[k][i]` and `out[k][j]` (Newton's
-    /// third law: each pair once), in bands ([`for_each_band`]: the order of the
-    /// additions, hence the result, does not depend on the thread count).
-    /// Entries of `out` are added to, not overwritten. Returns the number of
-    /// pairs counted.
+    /// Evaluates `term` for every list pair, four at a time, and adds its two results into `out[k][i]` and
+    /// `out[k][j]` (Newton's third law: each pair once), in bands
+    /// ([`for_each_band`]: the order of the additions, hence the result, does
+    /// not depend on the thread count). Entries of `out` are added to, not
+    /// overwritten. Returns the number of pairs counted.
     pub fn symmetric_pass<const N: usize>(
         &self,
         bands: &[Band],
         out: [&mut [f32]; N],
-        pair: impl Fn(&Record, [usize; 4], Quad) -> QuadOut<N> + Sync,
+        term: &impl ListTerm<N>,
     ) -> u64 {
         let pairs = std::sync::atomic::AtomicU64::new(0);
-        let index = Quad::from([0.0, 1.0, 2.0, 3.0]);
-        for_each_band(bands, out, |b, band, view| {
+        for_each_band(bands, out, |b, band, mut view| {
             let list = &self.bands[b];
             let off = band.write.start;
             let mut count = 0u64;
             for (k, i) in band.own.clone().enumerate() {
                 let js = &list.j[list.start[k] as usize..list.start[k + 1] as usize];
                 let len = list.len[k] as usize;
-                // Copied once: the closure's splats then come from the stack,
-                // not through bounds-checked loads for every four pairs.
+                // Copied once: the term's splats then come from the stack, not
+                // through bounds-checked loads for every chunk.
                 let me = self.rec[i];
+                let pass = ListPass {
+                    term,
+                    rec: &self.rec,
+                    me: &me,
+                    off,
+                };
                 let mut acc = [Quad::ZERO; N];
                 for (c, j4) in js.chunks_exact(4).enumerate() {
-                    let j = [j4[0], j4[1], j4[2], j4[3]].map(|j| j as usize);
-                    let valid = index.lt(Quad::splat((len - 4 * c) as f32));
-                    let (to_i, to_j, ok) = pair(&me, j, valid);
-                    for f in 0..N {
-                        acc[f] += to_i[f];
-                        let t = to_j[f].to_array();
-                        for l in 0..4 {
-                            view[f][j[l] - off] += t[l];
-                        }
-                    }
-                    count += ok.to_bitmask().count_ones() as u64;
+                    count += pass.chunk(j4, len - 4 * c, &mut acc, &mut view);
                 }
                 for f in 0..N {
-                    let a = acc[f].to_array();
-                    view[f][i - off] += (a[0] + a[1]) + (a[2] + a[3]);
+                    view[f][i - off] += acc[f].sum();
                 }
             }
             pairs.fetch_add(count, std::sync::atomic::Ordering::Relaxed);
@@ -205,15 +205,42 @@ impl VerletList {
     }
 }
 
-/// The records of the four neighbours `j`, by reference (one bounds check
-/// each; copies of the records went through the stack).
-#[inline(always)]
-pub(super) fn records(rec: &[Record], j: [usize; 4]) -> [&Record; 4] {
-    j.map(|j| &rec[j])
+/// What a list pass's chunks share: the term, the records, the particle's
+/// record and the offset of its band's write views.
+struct ListPass<'a, T> {
+    term: &'a T,
+    rec: &'a [Record],
+    me: &'a Record,
+    off: usize,
 }
 
-/// Field `f` of four records, as lanes.
+impl<T> ListPass<'_, T> {
+    /// The term against the neighbours `js` (one per lane of `L`, the first
+    /// `left` real), accumulated into `acc` for the particle and added into
+    /// `view` for each neighbour; returns the pairs counted.
+    #[inline(always)]
+    fn chunk<const N: usize, L: Lane>(
+        &self,
+        js: &[u32],
+        left: usize,
+        acc: &mut [L; N],
+        view: &mut [&mut [f32]; N],
+    ) -> u64
+    where
+        T: ListTerm<N>,
+    {
+        let valid = L::index().lt(L::splat(left as f32));
+        let (to_i, to_j, ok) = self.term.eval(self.me, self.rec, js, valid);
+        for f in 0..N {
+            acc[f] += to_i[f];
+            to_j[f].each(|l, x| view[f][js[l] as usize - self.off] += x);
+        }
+        ok.bitmask().count_ones() as u64
+    }
+}
+
+/// Field `f` of the records of the neighbours `js`, one per lane.
 #[inline(always)]
-pub(super) fn column(r: &[&Record; 4], f: usize) -> Quad {
-    Quad::from([r[0][f], r[1][f], r[2][f], r[3][f]])
+pub(super) fn column<L: Lane>(rec: &[Record], js: &[u32], f: usize) -> L {
+    L::from_fn(|l| rec[js[l] as usize][f])
 }

@@ -768,7 +768,7 @@ impl SphSolver {
         } else {
             let s = &mut *self;
             s.counters
-                .time(phase, || s.lanes.load(&s.x_pred, &s.v, &s.mass));
+                .time(phase, || s.lanes.reload_motion(&s.x_pred, &s.v));
         }
         let s = &mut *self;
         s.counters

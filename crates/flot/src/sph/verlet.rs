@@ -235,8 +235,16 @@ impl<T> ListPass<'_, T> {
             acc[f] += to_i[f];
             to_j[f].each(|l, x| view[f][js[l] as usize - self.off] += x);
         }
-        ok.bitmask().count_ones() as u64
+        pairs_in(ok.bitmask())
     }
+}
+
+/// Set bits of a mask of up to eight lanes, by table: `count_ones` is a dozen
+/// instructions on the baseline x86-64 target (no `popcnt`).
+#[inline(always)]
+fn pairs_in(mask: u32) -> u64 {
+    const BITS: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
+    (BITS[(mask & 15) as usize] + BITS[((mask >> 4) & 15) as usize]) as u64
 }
 
 /// Field `f` of the records of the neighbours `js`, one per lane.

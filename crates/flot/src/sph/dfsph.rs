@@ -107,7 +107,7 @@ impl SphSolver {
                 .with_min_len(MIN_CHUNK)
                 .for_each(|(x, &v)| *x += v * dt);
         });
-        self.walls_and_checks(4)?;
+        self.walls_and_checks(4, None)?;
         with_kernel!(self.params.kernel, h, |k| self.neighbourhood(&k));
         self.stats.divergence_iterations = self.solve(dt, Target::Divergence, keep_warm, 7);
         self.max_speed = self.v.iter().map(|v| v.length()).fold(0.0, f32::max);

@@ -51,8 +51,7 @@ const PHASES: &[&str] = &[
     "density",
     "wall pressure",
     "forces",
-    "integrate",
-    "walls + checks",
+    "integrate + walls + checks",
 ];
 
 /// Cells per kernel support radius in the neighbour grids (see [`crate::neighbours`]):
@@ -695,8 +694,7 @@ impl SphSolver {
             self.wall_pressure(&k);
             self.accelerations(&k, 5, self.params.artificial_viscosity);
         });
-        self.integrate(dt);
-        self.walls_and_checks(7)?;
+        self.walls_and_checks(6, Some(dt))?;
         self.time += advance;
         self.step += 1;
         Ok(())
@@ -937,7 +935,13 @@ impl SphSolver {
                     } else {
                         0.0
                     };
-                    let rho_b = rho0 * (pw / b + 1.0).powf(inv_gamma);
+                    // pw = 0 (no fluid near, or suction clamped) is ρ₀ exactly,
+                    // without the powf: most wall particles, and powf was 1% of a step.
+                    let rho_b = if pw > 0.0 {
+                        rho0 * (pw / b + 1.0).powf(inv_gamma)
+                    } else {
+                        rho0
+                    };
                     *pb = pw / (rho_b * rho_b);
                     *rb = 1.0 / rho_b;
                     let vb = if extrapolate && sw > 0.0 {
@@ -1015,41 +1019,39 @@ impl SphSolver {
         });
     }
 
-    /// Steps 6–7: v ← v + a·dt, x ← x + v·dt (symplectic Euler on the predicted forces).
-    fn integrate(&mut self, dt: f32) {
-        let (x, v, a) = (&mut self.x, &mut self.v, &self.accel);
-        self.counters.time(6, || {
-            x.par_iter_mut()
-                .zip(v.par_iter_mut())
-                .zip(a.par_iter())
-                .with_min_len(MIN_CHUNK)
-                .for_each(|((xi, vi), &ai)| {
-                    *vi += ai * dt;
-                    *xi += *vi * dt;
-                });
-        });
-    }
-
-    /// Step 7 (end): the seed's damped clamp-and-reflect, which also guarantees that
+    /// Steps 6–7: with `integrate` = Some(dt), v ← v + a·dt, x ← x + v·dt
+    /// (symplectic Euler on the predicted forces; in this pass rather than one
+    /// of its own, which was 0.16 ms of a 10.5 ms two-thread step at 100k); then
+    /// the seed's damped clamp-and-reflect, which also guarantees that
     /// no particle ever leaves the domain (periodic in x: x wraps into [0, width)
     /// instead); then finiteness and runaway-density checks.
-    fn walls_and_checks(&mut self, phase: usize) -> Result<(), SimError> {
+    fn walls_and_checks(&mut self, phase: usize, integrate: Option<f32>) -> Result<(), SimError> {
         let lo = Vec2::splat(1e-4 * self.params.spacing);
         let hi = self.domain.max() - lo;
-        // Periodic in x: wrap first (a separate pass keeps the loop below as it is
-        // for other scenes), then clamp in y only.
-        let (lo, hi) = match &self.periodic {
+        // Periodic in x: integrate and wrap first (a separate pass keeps the loop
+        // below as it is for other scenes), then clamp in y only.
+        let (lo, hi, integrate) = match &self.periodic {
             Some(per) => {
+                let (v, a) = (&mut self.v, &self.accel);
                 self.x
                     .par_iter_mut()
+                    .zip(v.par_iter_mut())
+                    .zip(a.par_iter())
                     .with_min_len(MIN_CHUNK)
-                    .for_each(|p| *p = per.images.wrap(*p));
+                    .for_each(|((p, vi), &ai)| {
+                        if let Some(dt) = integrate {
+                            *vi += ai * dt;
+                            *p += *vi * dt;
+                        }
+                        *p = per.images.wrap(*p);
+                    });
                 (
                     Vec2::new(f32::NEG_INFINITY, lo.y),
                     Vec2::new(f32::INFINITY, hi.y),
+                    None,
                 )
             }
-            None => (lo, hi),
+            None => (lo, hi, integrate),
         };
         let damping = self.params.collision_damping;
         let rho0 = self.params.rest_density;
@@ -1062,6 +1064,10 @@ impl SphSolver {
                 .enumerate()
                 .with_min_len(MIN_CHUNK)
                 .map(|(i, (xi, vi))| {
+                    if let Some(dt) = integrate {
+                        *vi += acc[i] * dt;
+                        *xi += *vi * dt;
+                    }
                     let bad = if !(xi.is_finite()) {
                         Some((i, "position"))
                     } else if !vi.is_finite() {

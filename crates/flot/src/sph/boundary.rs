@@ -167,6 +167,15 @@ impl Boundary {
 }
 
 impl Boundary {
+    /// Whether wall particles may lie within the search radius of a point that
+    /// is at most `margin` (m) from `p`: false deep inside the fluid.
+    #[inline(always)]
+    pub fn may_reach(&self, p: Vec2, margin: f32) -> bool {
+        self.inner.is_some_and(|(lo, hi)| {
+            p.cmple(lo + Vec2::splat(margin)).any() || p.cmpge(hi - Vec2::splat(margin)).any()
+        })
+    }
+
     /// The wall-particle index ranges to search around `p`: `None` for a point
     /// deep inside the fluid (most of them), which skips the grid lookup. (Five
     /// empty ranges instead were built and copied through the stack for every

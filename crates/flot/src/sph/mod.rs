@@ -244,7 +244,7 @@ struct PairCount {
 /// eq. 5). Each fluid pair is evaluated once, W being symmetric.
 fn summation_density<K: Kernel>(
     k: &K,
-    verlet: &VerletList,
+    verlet: &mut VerletList,
     bands: &[Band],
     bnd: &Boundary,
     periodic: Option<&Periodic>,
@@ -252,9 +252,10 @@ fn summation_density<K: Kernel>(
     density: &mut Vec<f32>,
 ) -> PairCount {
     let n = fl.x.len() - crate::lanes::LANES;
-    density.clear();
-    density.resize(n, 0.0);
     let w0 = k.w(0.0);
+    // The self term mᵢW(0) first, then the pairs and the walls.
+    density.clear();
+    density.extend(fl.m[..n].iter().map(|&m| m * w0));
     // W of particle i's neighbours at offsets (dx, dy) (of either width),
     // masked to real neighbours, and the mask.
     fn kernel_at<L: Lane, K: Kernel>(k: &K, dx: L, dy: L, valid: L) -> (L, L) {
@@ -309,18 +310,20 @@ fn summation_density<K: Kernel>(
         }
         (total(acc), hits)
     };
-    let wall = density
-        .par_iter_mut()
-        .enumerate()
-        .with_min_len(MIN_CHUNK)
-        .map(|(i, rho)| {
-            let (sum, hits) = bnd
-                .ranges_near(Vec2::new(fl.x[i], fl.y[i]))
-                .map_or((0.0, 0), |r| one_sided(i, r, &bnd.lanes));
-            *rho += fl.m[i] * w0 + sum;
-            hits
-        })
-        .sum();
+    // Walls: only the particles that can reach them (the list's), their sums
+    // in parallel, added in order.
+    let (near, sums) = (&verlet.near_wall, &mut verlet.wall_density);
+    sums.clear();
+    sums.par_extend(near.par_iter().with_min_len(64).map(|&i| {
+        let i = i as usize;
+        bnd.ranges_near(Vec2::new(fl.x[i], fl.y[i]))
+            .map_or((0.0, 0), |r| one_sided(i, r, &bnd.lanes))
+    }));
+    let mut wall = 0;
+    for (&i, &(sum, hits)) in near.iter().zip(sums.iter()) {
+        density[i as usize] += sum;
+        wall += hits;
+    }
     // The images across a periodic seam, in a pass of their own so that the
     // loop above stays as it is without one: each particle gathers its own
     // share (the image's source gathers the other half).
@@ -761,7 +764,14 @@ impl SphSolver {
             self.sort_by_cell(phase);
             let s = &mut *self;
             s.counters.time(phase, || {
-                s.verlet.build(&s.grid, &s.bands, &s.lanes, &s.x_pred);
+                s.verlet.build(
+                    &s.grid,
+                    &s.bands,
+                    &s.lanes,
+                    &s.x_pred,
+                    &s.boundary,
+                    half_skin,
+                );
             });
         } else {
             let s = &mut *self;
@@ -833,7 +843,7 @@ impl SphSolver {
         let pairs = s.counters.time(3, || {
             let pairs = summation_density(
                 k,
-                &s.verlet,
+                &mut s.verlet,
                 &s.bands,
                 &s.boundary,
                 s.periodic.as_ref(),
@@ -984,24 +994,29 @@ impl SphSolver {
         self.accel_x.resize(n, 0.0);
         self.accel_y.clear();
         self.accel_y.resize(n, 0.0);
-        let (bands, verlet) = (&self.bands, &self.verlet);
+        let (bands, verlet) = (&self.bands, &mut self.verlet);
         let (ax_all, ay_all, accel) = (&mut self.accel_x, &mut self.accel_y, &mut self.accel);
         self.counters.time(phase, || {
             verlet.symmetric_pass(bands, [&mut ax_all[..], &mut ay_all[..]], &term);
+            // Walls: only the particles that can reach them (see `summation_density`).
+            let (near, walls) = (&verlet.near_wall, &mut verlet.wall_accel);
+            walls.clear();
+            walls.par_extend(near.par_iter().with_min_len(64).map(|&i| {
+                let i = i as usize;
+                bnd.ranges_near(Vec2::new(fl.x[i], fl.y[i]))
+                    .map_or(Vec2::ZERO, |r| one_sided(i, r, &bnd.lanes))
+            }));
+            for (&i, a) in near.iter().zip(walls.iter()) {
+                ax_all[i as usize] += a.x;
+                ay_all[i as usize] += a.y;
+            }
             accel.clear();
             accel.par_extend(
                 ax_all
                     .par_iter()
                     .zip(ay_all.par_iter())
-                    .enumerate()
                     .with_min_len(MIN_CHUNK)
-                    .map(|(i, (&ax, &ay))| {
-                        let xi = Vec2::new(fl.x[i], fl.y[i]);
-                        Vec2::new(ax, ay)
-                            + bnd
-                                .ranges_near(xi)
-                                .map_or(Vec2::ZERO, |r| one_sided(i, r, &bnd.lanes))
-                    }),
+                    .map(|(&ax, &ay)| Vec2::new(ax, ay)),
             );
             // Images across a periodic seam: one-sided, as walls, in their own pass.
             if let Some(per) = per {

@@ -24,6 +24,7 @@
 //! whose write ranges stay valid as long as the order does not change.
 
 use super::MIN_CHUNK;
+use super::boundary::Boundary;
 use crate::lanes::{Half, Lane, Lanes, Pack, for_each_band, for_each_chunk, lane};
 use crate::neighbours::{Band, CellGrid};
 use glam::Vec2;
@@ -73,6 +74,14 @@ pub(super) struct VerletList {
     pub rec: Vec<Record>,
     /// Builds since the solver started.
     pub builds: u64,
+    /// The particles that can come within h of a wall particle before the
+    /// next build (sorted indices, increasing): the passes' wall terms visit
+    /// these only, not every particle.
+    pub near_wall: Vec<u32>,
+    /// Scratch: each `near_wall` particle's wall density sum and pair count.
+    pub wall_density: Vec<(f32, u64)>,
+    /// Scratch: each `near_wall` particle's wall acceleration.
+    pub wall_accel: Vec<Vec2>,
 }
 
 /// A symmetric pair term over list neighbours, for lanes of either width.
@@ -105,8 +114,21 @@ impl VerletList {
     }
 
     /// Rebuilds the lists of the sorted particles in `fl` from the grid, with
-    /// every forward pair closer than the grid's radius (h plus the skin).
-    pub fn build(&mut self, grid: &CellGrid, bands: &[Band], fl: &Lanes, x: &[Vec2]) {
+    /// every forward pair closer than the grid's radius (h plus the skin), and
+    /// the particles that `walls` may reach (positions `x`) while none moves
+    /// more than `half_skin` (m).
+    pub fn build(
+        &mut self,
+        grid: &CellGrid,
+        bands: &[Band],
+        fl: &Lanes,
+        x: &[Vec2],
+        walls: &Boundary,
+        half_skin: f32,
+    ) {
+        self.near_wall.clear();
+        self.near_wall
+            .extend((0..x.len() as u32).filter(|&i| walls.may_reach(x[i as usize], half_skin)));
         let reach2 = Pack::splat(grid.radius() * grid.radius());
         self.bands.resize_with(bands.len(), BandList::default);
         self.bands

@@ -201,28 +201,6 @@ impl Lanes {
             ],
         );
     }
-
-    /// Reloads positions and velocities only, for the particles of the last
-    /// [`Lanes::load`] in the same order: the masses are unchanged, and p/ρ²
-    /// and 1/ρ are rewritten by a density pass before anything reads them.
-    pub fn reload_motion(&mut self, x: &[Vec2], v: &[Vec2]) {
-        let Lanes {
-            x: lx,
-            y: ly,
-            vx,
-            vy,
-            ..
-        } = self;
-        fill(
-            x.len(),
-            [
-                (lx, Source::X(x)),
-                (ly, Source::Y(x)),
-                (vx, Source::X(v)),
-                (vy, Source::Y(v)),
-            ],
-        );
-    }
 }
 
 /// Independent copies into padded fields, in parallel: serial, the seven of

@@ -92,11 +92,11 @@ impl Periodic {
             .load(&self.images.x, &self.scratch_v, &self.scratch_m);
     }
 
-    /// Copies p/ρ² and 1/ρ from the sources' lanes.
-    fn refresh(&mut self, fl: &Lanes) {
+    /// Copies p/ρ² and 1/ρ from the sources' records.
+    fn refresh(&mut self, rec: &[Record]) {
         for (k, &src) in self.images.source.iter().enumerate() {
-            self.lanes.p_over_rho2[k] = fl.p_over_rho2[src as usize];
-            self.lanes.inv_rho[k] = fl.inv_rho[src as usize];
+            self.lanes.p_over_rho2[k] = rec[src as usize][field::P_OVER_RHO2];
+            self.lanes.inv_rho[k] = rec[src as usize][field::INV_RHO];
         }
     }
 
@@ -248,14 +248,12 @@ fn summation_density<K: Kernel>(
     bands: &[Band],
     bnd: &Boundary,
     periodic: Option<&Periodic>,
-    fl: &Lanes,
     density: &mut Vec<f32>,
 ) -> PairCount {
-    let n = fl.x.len() - crate::lanes::LANES;
     let w0 = k.w(0.0);
     // The self term mᵢW(0) first, then the pairs and the walls.
     density.clear();
-    density.extend(fl.m[..n].iter().map(|&m| m * w0));
+    density.extend(verlet.rec.iter().map(|r| r[field::M] * w0));
     // W of particle i's neighbours at offsets (dx, dy) (of either width),
     // masked to real neighbours, and the mask.
     fn kernel_at<L: Lane, K: Kernel>(k: &K, dx: L, dy: L, valid: L) -> (L, L) {
@@ -267,8 +265,9 @@ fn summation_density<K: Kernel>(
         (ok.select(k.w_pack(r), L::ZERO), ok)
     }
     let kernel = |i: usize, base: usize, valid: Pack, o: &Lanes| {
-        let dx = Pack::splat(fl.x[i]) - lane(&o.x, base);
-        let dy = Pack::splat(fl.y[i]) - lane(&o.y, base);
+        let me = &verlet.rec[i];
+        let dx = Pack::splat(me[field::X]) - lane(&o.x, base);
+        let dy = Pack::splat(me[field::Y]) - lane(&o.y, base);
         kernel_at(k, dx, dy, valid)
     };
     /// ρᵢ += mⱼW, ρⱼ += mᵢW over list pairs.
@@ -316,7 +315,7 @@ fn summation_density<K: Kernel>(
     sums.clear();
     sums.par_extend(near.par_iter().with_min_len(64).map(|&i| {
         let i = i as usize;
-        bnd.ranges_near(Vec2::new(fl.x[i], fl.y[i]))
+        bnd.ranges_near(Vec2::new(verlet.rec[i][field::X], verlet.rec[i][field::Y]))
             .map_or((0.0, 0), |r| one_sided(i, r, &bnd.lanes))
     }));
     let mut wall = 0;
@@ -334,7 +333,7 @@ fn summation_density<K: Kernel>(
             .with_min_len(MIN_CHUNK)
             .map(|(i, rho)| {
                 let (sum, hits) = per
-                    .ranges_near(Vec2::new(fl.x[i], fl.y[i]))
+                    .ranges_near(Vec2::new(verlet.rec[i][field::X], verlet.rec[i][field::Y]))
                     .map_or((0.0, 0), |r| one_sided(i, r, &per.lanes));
                 *rho += sum;
                 hits
@@ -366,7 +365,8 @@ struct Neighbours<L> {
 
 struct ForceTerm<'a, K> {
     k: &'a K,
-    fl: &'a Lanes,
+    /// The fluid particles' records (the particle i side of every term).
+    rec: &'a [Record],
     r2_min: f32,
     h2: Pack,
     eta2: f32,
@@ -375,12 +375,12 @@ struct ForceTerm<'a, K> {
 }
 
 impl<'a, K: Kernel> ForceTerm<'a, K> {
-    fn new(k: &'a K, fl: &'a Lanes, p: &SphParams, alpha: f32) -> Self {
+    fn new(k: &'a K, rec: &'a [Record], p: &SphParams, alpha: f32) -> Self {
         let h = k.support();
         let l = 0.5 * h;
         ForceTerm {
             k,
-            fl,
+            rec,
             r2_min: 1e-12 * h * h,
             h2: Pack::splat(h * h),
             eta2: 0.01 * l * l,
@@ -392,19 +392,17 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
     }
 
     /// (Sᵢⱼ)ₓ, (Sᵢⱼ)ᵧ of fluid particle `i` against the chunk of `o` (the
-    /// neighbours' lanes) at `base`, zero outside the mask `valid` and for r ≥ h;
-    /// `None` when no lane of the chunk is a neighbour. That early exit took
-    /// the force phase at 100k particles (one thread) from 16.5 to 13.2 ms: many
-    /// chunks of the stencil's outer rows hold no neighbour, and the branch is
-    /// cheap next to the term it skips (the density pass, whose kernel is
-    /// cheaper, does not gain from it). A chunk whose neighbours all sit in its
-    /// low half (39% of the chunks in the 100k dam break, 46% of the non-empty
-    /// ones; mostly the tails of cell-row ranges) is evaluated on four lanes.
+    /// one-sided neighbours' lanes: walls, periodic images) at `base`, zero
+    /// outside the mask `valid` and for r ≥ h; `None` when no lane of the chunk
+    /// is a neighbour (the branch is cheap next to the term it skips: in the
+    /// cell-row fluid pass this took the force phase at 100k particles from
+    /// 16.5 to 13.2 ms). A chunk whose neighbours all sit in its low half is
+    /// evaluated on four lanes.
     #[inline(always)]
     fn eval(&self, i: usize, base: usize, valid: Pack, o: &Lanes) -> Option<(Pack, Pack)> {
-        let fl = self.fl;
-        let dx = Pack::splat(fl.x[i]) - lane(&o.x, base);
-        let dy = Pack::splat(fl.y[i]) - lane(&o.y, base);
+        let me = &self.rec[i];
+        let dx = Pack::splat(me[field::X]) - lane(&o.x, base);
+        let dy = Pack::splat(me[field::Y]) - lane(&o.y, base);
         let near = (valid & (dx * dx + dy * dy).simd_lt(self.h2)).to_bitmask();
         if near == 0 {
             return None;
@@ -427,15 +425,7 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
             inv_rho: L::load(&o.inv_rho, base),
             p_over_rho2: L::load(&o.p_over_rho2, base),
         };
-        let fl = self.fl;
-        let mut me = [0.0; 8];
-        me[field::X] = fl.x[i];
-        me[field::Y] = fl.y[i];
-        me[field::VX] = fl.vx[i];
-        me[field::VY] = fl.vy[i];
-        me[field::INV_RHO] = fl.inv_rho[i];
-        me[field::P_OVER_RHO2] = fl.p_over_rho2[i];
-        self.term_with(&me, valid, nb)
+        self.term_with(&self.rec[i], valid, nb)
     }
 
     /// The term of the particle with record `me` against the list neighbours
@@ -756,8 +746,9 @@ impl SphSolver {
     }
 
     /// Step 3 (WCSPH): the neighbour list at x* ([`VerletList`]): when it is
-    /// stale, the cell sort and a new list; else only the fields of x* and v
-    /// for the passes, in the order of the last sort.
+    /// stale, the cell sort and a new list; then the records of x*, v and m for
+    /// the passes, in the order of the last sort. (The lanes, which the list
+    /// build reads, are loaded by the sort; the passes read the records.)
     fn neighbour_list(&mut self, phase: usize) {
         let half_skin = 0.5 * (self.grid.radius() - self.params.support_radius());
         if self.periodic.is_some() || self.verlet.stale(&self.x_pred, half_skin) {
@@ -773,14 +764,11 @@ impl SphSolver {
                     half_skin,
                 );
             });
-        } else {
-            let s = &mut *self;
-            s.counters
-                .time(phase, || s.lanes.reload_motion(&s.x_pred, &s.v));
         }
         let s = &mut *self;
-        s.counters
-            .time(phase, || s.verlet.load_records(&s.lanes, s.x.len()));
+        s.counters.time(phase, || {
+            s.verlet.load_records(&s.x_pred, &s.v, &s.mass);
+        });
     }
 
     /// Step 3: counting sort by cell of x*, then every array is gathered in cell order.
@@ -847,30 +835,25 @@ impl SphSolver {
                 &s.bands,
                 &s.boundary,
                 s.periodic.as_ref(),
-                &s.lanes,
                 &mut s.density,
             );
             s.pressure.resize(n, 0.0);
             s.pressure
                 .par_iter_mut()
                 .zip(s.density.par_iter())
-                .zip(s.lanes.p_over_rho2[..n].par_iter_mut())
-                .zip(s.lanes.inv_rho[..n].par_iter_mut())
                 .zip(s.verlet.rec.par_iter_mut())
                 .with_min_len(MIN_CHUNK)
-                .for_each(|((((pr, &rho), pr2), irho), rec)| {
+                .for_each(|((pr, &rho), rec)| {
                     let mut pi = b * (tait_power(rho / rho0) - 1.0);
                     if clamp {
                         pi = pi.max(0.0);
                     }
                     *pr = pi;
-                    *pr2 = pi / (rho * rho);
-                    *irho = 1.0 / rho;
-                    rec[field::P_OVER_RHO2] = *pr2;
-                    rec[field::INV_RHO] = *irho;
+                    rec[field::P_OVER_RHO2] = pi / (rho * rho);
+                    rec[field::INV_RHO] = 1.0 / rho;
                 });
             if let Some(per) = &mut s.periodic {
-                per.refresh(&s.lanes);
+                per.refresh(&s.verlet.rec);
             }
             pairs
         });
@@ -970,10 +953,13 @@ impl SphSolver {
     /// the same symmetric pressure term with their extrapolated pressure, and no-slip friction.
     fn accelerations<K: Kernel>(&mut self, k: &K, phase: usize, alpha: f32) {
         let n = self.x.len();
-        let (bnd, fl) = (&self.boundary, &self.lanes);
+        let bnd = &self.boundary;
         let per = self.periodic.as_ref();
         let p = &self.params;
-        let term = ForceTerm::new(k, fl, p, alpha);
+        // The scratch is taken out, so that the pass can borrow the list whole.
+        let mut walls = std::mem::take(&mut self.verlet.wall_accel);
+        let verlet = &self.verlet;
+        let term = ForceTerm::new(k, &verlet.rec, p, alpha);
         // Σ mⱼSᵢⱼ over one-sided neighbours `o` (walls, periodic images) in `ranges`
         // of particle i; called only where there are ranges (see `summation_density`).
         let one_sided = |i: usize, ranges: [Range<usize>; NEAR], o: &Lanes| {
@@ -994,16 +980,16 @@ impl SphSolver {
         self.accel_x.resize(n, 0.0);
         self.accel_y.clear();
         self.accel_y.resize(n, 0.0);
-        let (bands, verlet) = (&self.bands, &mut self.verlet);
+        let bands = &self.bands;
         let (ax_all, ay_all, accel) = (&mut self.accel_x, &mut self.accel_y, &mut self.accel);
         self.counters.time(phase, || {
             verlet.symmetric_pass(bands, [&mut ax_all[..], &mut ay_all[..]], &term);
             // Walls: only the particles that can reach them (see `summation_density`).
-            let (near, walls) = (&verlet.near_wall, &mut verlet.wall_accel);
+            let (near, rec) = (&verlet.near_wall, &verlet.rec);
             walls.clear();
             walls.par_extend(near.par_iter().with_min_len(64).map(|&i| {
                 let i = i as usize;
-                bnd.ranges_near(Vec2::new(fl.x[i], fl.y[i]))
+                bnd.ranges_near(Vec2::new(rec[i][field::X], rec[i][field::Y]))
                     .map_or(Vec2::ZERO, |r| one_sided(i, r, &bnd.lanes))
             }));
             for (&i, a) in near.iter().zip(walls.iter()) {
@@ -1025,13 +1011,14 @@ impl SphSolver {
                     .enumerate()
                     .with_min_len(MIN_CHUNK)
                     .for_each(|(i, a)| {
-                        let xi = Vec2::new(fl.x[i], fl.y[i]);
+                        let xi = Vec2::new(verlet.rec[i][field::X], verlet.rec[i][field::Y]);
                         if let Some(r) = per.ranges_near(xi) {
                             *a += one_sided(i, r, &per.lanes);
                         }
                     });
             }
         });
+        self.verlet.wall_accel = walls;
     }
 
     /// Steps 6–7: with `integrate` = Some(dt), v ← v + a·dt, x ← x + v·dt

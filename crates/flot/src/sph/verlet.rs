@@ -168,20 +168,20 @@ impl VerletList {
         self.builds += 1;
     }
 
-    /// Fills the records' positions, velocities and masses from `fl` (1/ρ and
-    /// p/ρ² follow with the pressure).
-    pub fn load_records(&mut self, fl: &Lanes, n: usize) {
-        self.rec.resize(n, [0.0; 8]);
+    /// Fills the records' positions `x`, velocities `v` and masses `m` (1/ρ
+    /// and p/ρ² follow with the pressure).
+    pub fn load_records(&mut self, x: &[Vec2], v: &[Vec2], m: &[f32]) {
+        self.rec.resize(x.len(), [0.0; 8]);
         self.rec
             .par_iter_mut()
-            .enumerate()
+            .zip(x.par_iter().zip(v.par_iter()).zip(m.par_iter()))
             .with_min_len(MIN_CHUNK)
-            .for_each(|(i, r)| {
-                r[field::X] = fl.x[i];
-                r[field::Y] = fl.y[i];
-                r[field::VX] = fl.vx[i];
-                r[field::VY] = fl.vy[i];
-                r[field::M] = fl.m[i];
+            .for_each(|(r, ((x, v), &m))| {
+                r[field::X] = x.x;
+                r[field::Y] = x.y;
+                r[field::VX] = v.x;
+                r[field::VY] = v.y;
+                r[field::M] = m;
             });
     }
 

@@ -15,10 +15,12 @@
 //! at the cost of gathering each neighbour's record. Measured on the 100k dam
 //! break (`flot bench sph --particles 100000`, one thread, 2026-12-14), against
 //! the cell-row passes: density 9.3 → 8.2 ms, forces 12.4 → 9.9 ms, neighbours
-//! 2.0 → 0.95 ms (the sort and the list only on the steps that rebuild), 4.0 → 4.8 M
-//! particle-steps/s. That start is a lattice, whose pairs just beyond h are few;
-//! over the whole 0.5 s of the 10k dam break the run is 7% faster. Skins of
-//! 0.05 and 0.075 do as well as 0.1 there; 0.2 is slower (twice the extra pairs).
+//! 2.0 → 0.95 ms (the sort and the list only on the steps that rebuild), 4.0 →
+//! 4.8 M particle-steps/s, and 5.5 M with the changes it allowed (see
+//! docs/sph-perf-notes.md). That start is a lattice, whose pairs just beyond h
+//! are few; over the whole 0.5 s of the 10k dam break the first version was 7%
+//! faster. Skins of 0.05 and 0.075 do as well as 0.1 there; 0.2 is slower
+//! (twice the extra pairs), 0 (a build every step) too.
 //!
 //! The lists are stored per band of the symmetric passes ([`CellGrid::bands`]),
 //! whose write ranges stay valid as long as the order does not change.

@@ -32,8 +32,8 @@ use crate::neighbours::{Band, CellGrid};
 use glam::Vec2;
 use rayon::prelude::*;
 
-/// Lanes of the list passes: four pairs (two SSE registers per 8-lane pack
-/// would gather twice as many scalars per chunk, for the same arithmetic).
+/// Lanes of the list passes: four pairs. (Eight, with a list's last four on
+/// four, were slower: forces 9.9 → 10.65 ms at 100k, the wider term spills.)
 pub(super) type Quad = Half;
 
 /// A particle's fields, gathered together: x, y, vx, vy, 1/ρ, p/ρ², m, and a

@@ -7,6 +7,9 @@
 //! selects it into a per-lane accumulator. No data-dependent branch, so the
 //! compiler turns a chunk into a few vector instructions; the lanes are summed in
 //! a fixed order at the end, so results do not depend on the thread count.
+//! These loops serve the one-sided terms (walls, periodic images), DFSPH's list
+//! build and WCSPH's list build; WCSPH's fluid pair passes walk its neighbour
+//! list instead (`sph::verlet`), on the same [`Lane`] types.
 
 use crate::neighbours::Band;
 use glam::Vec2;

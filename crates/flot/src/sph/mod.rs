@@ -253,7 +253,13 @@ fn summation_density<K: Kernel>(
     let w0 = k.w(0.0);
     // The self term mᵢW(0) first, then the pairs and the walls.
     density.clear();
-    density.extend(verlet.rec.iter().map(|r| r[field::M] * w0));
+    density.par_extend(
+        verlet
+            .rec
+            .par_iter()
+            .with_min_len(MIN_CHUNK)
+            .map(|r| r[field::M] * w0),
+    );
     // W of particle i's neighbours at offsets (dx, dy) (of either width),
     // masked to real neighbours, and the mask.
     fn kernel_at<L: Lane, K: Kernel>(k: &K, dx: L, dy: L, valid: L) -> (L, L) {

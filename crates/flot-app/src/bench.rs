@@ -69,6 +69,9 @@ struct Report {
     cells: usize,
     /// Mean pressure iterations per timed step (FLIP; 0 otherwise).
     mean_pressure_iterations: f64,
+    /// Builds of the neighbour list during the timed steps (WCSPH; absent
+    /// for solvers that rebuild their neighbours every step).
+    neighbour_list_builds: Option<u64>,
     phases: Vec<(String, f64)>,
     peak_rss_mib: Option<f64>,
     /// Resident memory gained over the timed steps (KiB, Linux).
@@ -171,6 +174,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let (mut pairs, mut iterations, mut wall) = (0u64, 0u64, 0.0f64);
         let rss0 = rss_kib();
         let cpu0 = process_cpu_seconds();
+        let builds0 = sim.solver().neighbour_list_builds();
         for _ in 0..args.steps {
             // Only the steps are timed; between them only cheap counters are read
             // (a full diagnostics read walks every particle and cools the caches).
@@ -201,6 +205,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
             mean_dt: (sim.time() - t0) / steps,
             cells: sim.grid().map_or(0, |g| g.nx * g.ny),
             mean_pressure_iterations: iterations as f64 / steps,
+            neighbour_list_builds: builds0
+                .zip(sim.solver().neighbour_list_builds())
+                .map(|(a, b)| b - a),
             phases: c
                 .names()
                 .iter()
@@ -235,6 +242,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
             println!(
                 "pressure solves {:.1} iterations per step (both DFSPH solves)",
                 report.mean_pressure_iterations
+            );
+        }
+        if let Some(builds) = report.neighbour_list_builds {
+            println!(
+                "neighbour list  rebuilt {} times in {} steps",
+                builds, report.steps
             );
         }
         println!(

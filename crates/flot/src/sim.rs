@@ -118,6 +118,11 @@ pub trait Solver: Send {
     fn pairs_last_step(&self) -> u64 {
         0
     }
+    /// Builds of a neighbour list kept over several steps since the solver
+    /// started (WCSPH's list with a skin); `None` where the solver has none.
+    fn neighbour_list_builds(&self) -> Option<u64> {
+        None
+    }
     /// Pressure-solve iterations of the last step, as in [`Diagnostics`], without
     /// the passes over every particle that a full diagnostics read takes (a
     /// benchmark reads it between the steps it times).

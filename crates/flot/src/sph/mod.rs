@@ -1277,6 +1277,10 @@ impl Solver for SphSolver {
         self.pairs
     }
 
+    fn neighbour_list_builds(&self) -> Option<u64> {
+        (self.params.method == SphMethod::Wcsph).then_some(self.verlet.builds)
+    }
+
     fn set_forces(&mut self, forces: &[PointForce]) {
         self.forces.clear();
         self.forces.extend_from_slice(forces);

@@ -182,6 +182,8 @@ impl Lanes {
     /// Loads positions, velocities and masses; p/ρ² and 1/ρ are sized and zeroed.
     pub fn load(&mut self, x: &[Vec2], v: &[Vec2], m: &[f32]) {
         let n = x.len();
+        // Seven independent copies, in parallel: serial, they were 0.47 ms of
+        // a 17.5 ms two-thread step at 100k particles.
         let Lanes {
             x: lx,
             y: ly,
@@ -191,39 +193,31 @@ impl Lanes {
             p_over_rho2,
             inv_rho,
         } = self;
-        fill(
-            n,
-            [
-                (lx, Source::X(x)),
-                (ly, Source::Y(x)),
-                (vx, Source::X(v)),
-                (vy, Source::Y(v)),
-                (lm, Source::Copy(m)),
-                (p_over_rho2, Source::Zero(n)),
-                (inv_rho, Source::Zero(n)),
-            ],
-        );
-    }
-}
-
-/// Independent copies into padded fields, in parallel: serial, the seven of
-/// [`Lanes::load`] were 0.47 ms of a 17.5 ms two-thread step at 100k particles.
-fn fill<const J: usize>(n: usize, jobs: [(&mut Vec<f32>, Source<'_>); J]) {
-    let copy = |(dst, src): (&mut Vec<f32>, Source<'_>)| {
-        dst.clear();
-        match src {
-            Source::X(s) => dst.extend(s.iter().map(|p| p.x)),
-            Source::Y(s) => dst.extend(s.iter().map(|p| p.y)),
-            Source::Copy(s) => dst.extend_from_slice(s),
-            Source::Zero(n) => dst.resize(n, 0.0),
+        let jobs: [(&mut Vec<f32>, Source<'_>); 7] = [
+            (lx, Source::X(x)),
+            (ly, Source::Y(x)),
+            (vx, Source::X(v)),
+            (vy, Source::Y(v)),
+            (lm, Source::Copy(m)),
+            (p_over_rho2, Source::Zero(n)),
+            (inv_rho, Source::Zero(n)),
+        ];
+        let copy = |(dst, src): (&mut Vec<f32>, Source<'_>)| {
+            dst.clear();
+            match src {
+                Source::X(s) => dst.extend(s.iter().map(|p| p.x)),
+                Source::Y(s) => dst.extend(s.iter().map(|p| p.y)),
+                Source::Copy(s) => dst.extend_from_slice(s),
+                Source::Zero(n) => dst.resize(n, 0.0),
+            }
+            dst.extend([0.0; LANES]);
+        };
+        // Small sets (walls, periodic images) are not worth the tasks.
+        if n < 4096 {
+            jobs.into_iter().for_each(copy);
+        } else {
+            jobs.into_par_iter().for_each(copy);
         }
-        dst.extend([0.0; LANES]);
-    };
-    // Small sets (walls, periodic images) are not worth the tasks.
-    if n < 4096 {
-        jobs.into_iter().for_each(copy);
-    } else {
-        jobs.into_par_iter().for_each(copy);
     }
 }
 

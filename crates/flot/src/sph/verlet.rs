@@ -32,10 +32,6 @@ use crate::neighbours::{Band, CellGrid};
 use glam::Vec2;
 use rayon::prelude::*;
 
-/// Lanes of the list passes: four pairs. (Eight, with a list's last four on
-/// four, were slower: forces 9.9 → 10.65 ms at 100k, the wider term spills.)
-pub(super) type Quad = Half;
-
 /// A particle's fields, gathered together: x, y, vx, vy, 1/ρ, p/ρ², m, and a
 /// pad to 32 bytes (one cache line holds two records).
 pub(super) type Record = [f32; 8];
@@ -187,7 +183,9 @@ impl VerletList {
             });
     }
 
-    /// Evaluates `term` for every list pair, four at a time, and adds its two results into `out[k][i]` and
+    /// Evaluates `term` for every list pair, four at a time (eight, with a
+    /// list's last four on four, were slower: forces 9.9 → 10.65 ms at 100k,
+    /// the wider term spills), and adds its two results into `out[k][i]` and
     /// `out[k][j]` (Newton's third law: each pair once), in bands
     /// ([`for_each_band`]: the order of the additions, hence the result, does
     /// not depend on the thread count). Entries of `out` are added to, not
@@ -215,7 +213,7 @@ impl VerletList {
                     me: &me,
                     off,
                 };
-                let mut acc = [Quad::ZERO; N];
+                let mut acc = [Half::ZERO; N];
                 for (c, j4) in js.chunks_exact(4).enumerate() {
                     count += pass.chunk(j4, len - 4 * c, &mut acc, &mut view);
                 }

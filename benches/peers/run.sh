@@ -10,6 +10,7 @@
 #   UNTIL=0.25 THREADS=2 benches/peers/run.sh
 #   SKIP="splishsplash pysph" benches/peers/run.sh   # skip peers (salva, splishsplash, pysph)
 #   FLOT_SET="solver.relaxation=0.7" benches/peers/run.sh   # extra flot --set overrides
+#   ROUNDS=3 SKIP="splishsplash pysph" benches/peers/run.sh  # 3 rounds, median ratio
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
@@ -19,6 +20,9 @@ PARTICLES="${PARTICLES:-10000}"
 BIG="${BIG:-100000}"         # particles of the WCSPH throughput comparison
 BIG_STEPS="${BIG_STEPS:-100}"
 SKIP="${SKIP:-}"
+# Rounds of every run, one after the other; with more than one, each round goes to
+# OUT/roundK and the DFSPH ratios' median over the rounds is printed at the end.
+ROUNDS="${ROUNDS:-1}"
 # Space-separated PATH=VALUE overrides for every flot run (the peers are not changed).
 flot_sets=()
 for kv in ${FLOT_SET:-}; do flot_sets+=(--set "$kv"); done
@@ -57,39 +61,54 @@ timed() { # timed NAME CMD... : /usr/bin/time wall/CPU of the whole process into
   /usr/bin/time -f '{"process_wall":%e,"process_user":%U,"process_sys":%S}' -o "$out/$name.time" "$@"
 }
 
-for method in dfsph wcsph; do
-  echo "== flot $method"
-  timed "flot-$method" $NICE "$flot" run dam-break --threads "$THREADS" \
-    --set domain.width=4 --set "solver.spacing=$DX" --set "solver.method=$method" "${flot_sets[@]}" \
-    --until "$UNTIL" --every "$UNTIL" --out "$out/flot-$method" > "$out/flot-$method.log" 2>&1
-done
-echo "== flot bench sph (WCSPH particle-steps/s, 100 steps)"
-$NICE "$flot" bench sph --particles "$PARTICLES" --threads "$THREADS" --set domain.width=4 --json \
-  > "$out/flot-bench-wcsph.json"
-$NICE "$flot" bench sph --particles "$PARTICLES" --threads "$THREADS" --set domain.width=4 \
-  --set solver.method=dfsph --json > "$out/flot-bench-dfsph.json"
+measure() { # measure: every run of one round into $out
+  for method in dfsph wcsph; do
+    echo "== flot $method"
+    timed "flot-$method" $NICE "$flot" run dam-break --threads "$THREADS" \
+      --set domain.width=4 --set "solver.spacing=$DX" --set "solver.method=$method" "${flot_sets[@]}" \
+      --until "$UNTIL" --every "$UNTIL" --out "$out/flot-$method" > "$out/flot-$method.log" 2>&1
+  done
+  echo "== flot bench sph (WCSPH particle-steps/s, 100 steps)"
+  $NICE "$flot" bench sph --particles "$PARTICLES" --threads "$THREADS" --set domain.width=4 --json \
+    > "$out/flot-bench-wcsph.json"
+  $NICE "$flot" bench sph --particles "$PARTICLES" --threads "$THREADS" --set domain.width=4 \
+    --set solver.method=dfsph --json > "$out/flot-bench-dfsph.json"
 
-if [[ " $SKIP " != *" salva "* ]]; then
-  echo "== salva2d"
-  timed salva $NICE "$here/salva/target/release/salva-peer" --spacing "$DX" --until "$UNTIL" \
-    > "$out/salva.json"
+  if [[ " $SKIP " != *" salva "* ]]; then
+    echo "== salva2d"
+    timed salva $NICE "$here/salva/target/release/salva-peer" --spacing "$DX" --until "$UNTIL" \
+      > "$out/salva.json"
+  fi
+  if [[ " $SKIP " != *" splishsplash "* ]]; then
+    echo "== SPlisHSPlasH"
+    LD_PRELOAD="$GLD" timed splishsplash $NICE "$here/.venv/bin/python" "$here/splishsplash.py" \
+      --spacing "$DX" --until "$UNTIL" > "$out/splishsplash.log" 2>&1
+    tail -n 1 "$out/splishsplash.log" > "$out/splishsplash.json"
+  fi
+  if [[ " $SKIP " != *" pysph "* ]]; then
+    echo "== PySPH (WCSPH)"
+    timed pysph $NICE "$here/.venv/bin/python" "$here/pysph_peer.py" --spacing "$DX" \
+      --until "$UNTIL" --threads "$THREADS" > "$out/pysph.log" 2>&1
+    tail -n 1 "$out/pysph.log" > "$out/pysph.json"
+    echo "== WCSPH at $BIG particles, $BIG_STEPS steps: flot bench sph, PySPH"
+    $NICE "$flot" bench sph --particles "$BIG" --threads "$THREADS" --set domain.width=4 \
+      --steps "$BIG_STEPS" --json > "$out/flot-bench-wcsph-big.json"
+    $NICE "$here/.venv/bin/python" "$here/pysph_peer.py" --spacing "$BIG_DX" --until 10 \
+      --steps "$BIG_STEPS" --threads "$THREADS" > "$out/pysph-big.log" 2>&1
+    tail -n 1 "$out/pysph-big.log" > "$out/pysph-big.json"
+  fi
+}
+
+if [[ "$ROUNDS" == 1 ]]; then
+  measure
+  python3 "$here/summarize.py" "$out" "$THREADS"
+else
+  top="$out"; dirs=()
+  for k in $(seq 1 "$ROUNDS"); do
+    out="$top/round$k"; mkdir -p "$out"; dirs+=("$out")
+    echo "== round $k of $ROUNDS"
+    measure
+    python3 "$here/summarize.py" "$out" "$THREADS"
+  done
+  python3 "$here/summarize.py" --rounds "${dirs[@]}"
 fi
-if [[ " $SKIP " != *" splishsplash "* ]]; then
-  echo "== SPlisHSPlasH"
-  LD_PRELOAD="$GLD" timed splishsplash $NICE "$here/.venv/bin/python" "$here/splishsplash.py" \
-    --spacing "$DX" --until "$UNTIL" > "$out/splishsplash.log" 2>&1
-  tail -n 1 "$out/splishsplash.log" > "$out/splishsplash.json"
-fi
-if [[ " $SKIP " != *" pysph "* ]]; then
-  echo "== PySPH (WCSPH)"
-  timed pysph $NICE "$here/.venv/bin/python" "$here/pysph_peer.py" --spacing "$DX" \
-    --until "$UNTIL" --threads "$THREADS" > "$out/pysph.log" 2>&1
-  tail -n 1 "$out/pysph.log" > "$out/pysph.json"
-  echo "== WCSPH at $BIG particles, $BIG_STEPS steps: flot bench sph, PySPH"
-  $NICE "$flot" bench sph --particles "$BIG" --threads "$THREADS" --set domain.width=4 \
-    --steps "$BIG_STEPS" --json > "$out/flot-bench-wcsph-big.json"
-  $NICE "$here/.venv/bin/python" "$here/pysph_peer.py" --spacing "$BIG_DX" --until 10 \
-    --steps "$BIG_STEPS" --threads "$THREADS" > "$out/pysph-big.log" 2>&1
-  tail -n 1 "$out/pysph-big.log" > "$out/pysph-big.json"
-fi
-python3 "$here/summarize.py" "$out" "$THREADS"

@@ -1,9 +1,11 @@
 #!/usr/bin/env python3
-"""Table of the peer benchmark's results: `summarize.py OUT_DIR THREADS` (run.sh calls it)."""
+"""Table of the peer benchmark's results: `summarize.py OUT_DIR THREADS` (run.sh calls it),
+and `summarize.py --rounds DIR...`: each round's DFSPH ratios and their median (ROUNDS=N)."""
 
 import csv
 import json
 import os
+import statistics
 import sys
 
 TANK_W, TANK_H = 4.0, 3.0
@@ -50,18 +52,20 @@ def fmt(v, spec):
     return "-" if v is None else format(v, spec)
 
 
-def main():
-    out, threads = sys.argv[1], sys.argv[2]
+def load_rows(out, quiet=False):
+    """The results in `out`, one row per solver, with the derived rates."""
     rows = []
     for m in ("dfsph", "wcsph"):
         try:
             rows.append(flot_run(out, m))
         except (OSError, StopIteration, IndexError, KeyError) as e:
-            print("flot %s: no result (%s)" % (m, e))
+            if not quiet:
+                print("flot %s: no result (%s)" % (m, e))
     for name in ("salva", "splishsplash", "pysph"):
         r = load(os.path.join(out, name + ".json"))
         if r is None:
-            print("%s: no result (see %s/%s.*)" % (name, out, name))
+            if not quiet:
+                print("%s: no result (see %s/%s.*)" % (name, out, name))
             continue
         t = load(os.path.join(out, name + ".time")) or {}
         r["process_wall"] = t.get("process_wall")
@@ -88,6 +92,48 @@ def main():
             and r["front"] > 1.5
             and r["height_at_left_wall"] < 1.95
         )
+    return rows
+
+
+def dfsph_ratios(rows):
+    """flot DFSPH's simulated-time rate over each DFSPH peer's: (peer, wall ratio, CPU ratio)."""
+    flot = next((r for r in rows if r["peer"] == "flot DFSPH"), None)
+    if not flot:
+        return []
+    out = []
+    for r in rows:
+        if r["peer"].startswith("flot"):
+            continue
+        rw = flot["sim_per_wall"] / r["sim_per_wall"] if r["sim_per_wall"] and flot["sim_per_wall"] else None
+        rc = flot["sim_per_cpu"] / r["sim_per_cpu"] if r["sim_per_cpu"] and flot["sim_per_cpu"] else None
+        out.append((r["peer"], rw, rc))
+    return out
+
+
+def rounds(dirs):
+    """Each round's DFSPH ratios and their median: on a shared machine one round's
+    ratio moves with the load of its minutes, a median over rounds much less."""
+    per_peer = {}
+    print()
+    print("flot DFSPH relative to each peer, per round (wall clock / CPU time):")
+    for k, d in enumerate(dirs, 1):
+        for peer, rw, rc in dfsph_ratios(load_rows(d, quiet=True)):
+            per_peer.setdefault(peer, []).append((rw, rc))
+            print("  round %d  vs %-45s %sx / %sx" % (k, peer, fmt(rw, ".2f"), fmt(rc, ".2f")))
+    for peer, rs in per_peer.items():
+        walls = [w for w, _ in rs if w is not None]
+        cpus = [c for _, c in rs if c is not None]
+        print("  median of %d rounds vs %-35s wall-clock %sx   CPU-time %sx"
+              % (len(rs), peer, fmt(statistics.median(walls) if walls else None, ".2f"),
+                 fmt(statistics.median(cpus) if cpus else None, ".2f")))
+
+
+def main():
+    if sys.argv[1] == "--rounds":
+        rounds(sys.argv[2:])
+        return
+    out, threads = sys.argv[1], sys.argv[2]
+    rows = load_rows(out)
 
     print()
     print("Dam break 1 m x 2 m in a 4 m x 3 m tank, %s thread(s); load avg %s"
@@ -113,13 +159,9 @@ def main():
     if flot:
         print()
         print("flot DFSPH relative to each peer (simulated seconds per second; > 1: flot faster):")
-        for r in rows:
-            if r is flot or r["peer"].startswith("flot"):
-                continue
-            rw = flot["sim_per_wall"] / r["sim_per_wall"] if r["sim_per_wall"] and flot["sim_per_wall"] else None
-            rc = flot["sim_per_cpu"] / r["sim_per_cpu"] if r["sim_per_cpu"] and flot["sim_per_cpu"] else None
+        for (peer, rw, rc), r in zip(dfsph_ratios(rows), [r for r in rows if not r["peer"].startswith("flot")]):
             print("  vs %-45s wall-clock %sx   CPU-time %sx   (front: flot %.2f m, peer %.2f m)"
-                  % (r["peer"], fmt(rw, ".2f"), fmt(rc, ".2f"), flot["front"], r["front"]))
+                  % (peer, fmt(rw, ".2f"), fmt(rc, ".2f"), flot["front"], r["front"]))
     wc, py = (next((r for r in rows if r["peer"] == p), None) for p in ("flot WCSPH", "PySPH 1.0b2 WCSPH"))
     if wc and py:
         print()

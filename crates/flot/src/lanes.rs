@@ -64,6 +64,10 @@ pub trait Lane:
     fn index() -> Self;
     /// Lane `l` from `f(l)` (a gather, from records for instance).
     fn from_fn(f: impl FnMut(usize) -> f32) -> Self;
+    /// The eight fields of the records `rec[js[l]]`, one record per lane: field
+    /// `f` of every lane in element `f`. (Lanes of all fields at once: a
+    /// record half per load and a transpose, not a load per field and lane.)
+    fn gather_records(rec: &[[f32; 8]], js: &[u32]) -> [Self; 8];
     /// Calls `f(l, x)` for each lane `l` holding `x`.
     fn each(self, f: impl FnMut(usize, f32));
     /// Sum of the lanes in a fixed order (deterministic).
@@ -122,6 +126,10 @@ macro_rules! impl_lane {
                 <$t>::from(std::array::from_fn::<f32, $n, _>(f))
             }
             #[inline(always)]
+            fn gather_records(rec: &[[f32; 8]], js: &[u32]) -> [Self; 8] {
+                <$t as GatherRecords>::gather(rec, js)
+            }
+            #[inline(always)]
             fn each(self, mut f: impl FnMut(usize, f32)) {
                 for (l, x) in self.to_array().into_iter().enumerate() {
                     f(l, x);
@@ -144,6 +152,35 @@ macro_rules! impl_lane {
 }
 impl_lane!(Pack, 8);
 impl_lane!(Half, 4);
+
+impl GatherRecords for Pack {
+    #[inline(always)]
+    fn gather(rec: &[[f32; 8]], js: &[u32]) -> [Self; 8] {
+        std::array::from_fn(|f| Self::from_fn(|l| rec[js[l] as usize][f]))
+    }
+}
+
+impl GatherRecords for Half {
+    /// Two 16-byte loads per record and two 4 × 4 transposes, where a scalar
+    /// load per field and lane took 28 loads for the force term's seven
+    /// fields: WCSPH at 100k, one thread, density 6.5–6.6 → 6.1–6.3 ms and
+    /// forces 7.9–8.1 → 7.4–7.7 ms per step (best three of five, 2026-12-17).
+    #[inline(always)]
+    fn gather(rec: &[[f32; 8]], js: &[u32]) -> [Self; 8] {
+        let half = |l: usize, k: usize| {
+            let r = &rec[js[l] as usize];
+            Half::from([r[4 * k], r[4 * k + 1], r[4 * k + 2], r[4 * k + 3]])
+        };
+        let [a, b, c, d] = Half::transpose(std::array::from_fn(|l| half(l, 0)));
+        let [e, f, g, h] = Half::transpose(std::array::from_fn(|l| half(l, 1)));
+        [a, b, c, d, e, f, g, h]
+    }
+}
+
+/// [`Lane::gather_records`] for each width.
+trait GatherRecords: Sized {
+    fn gather(rec: &[[f32; 8]], js: &[u32]) -> [Self; 8];
+}
 
 /// The low half of a pack.
 #[inline(always)]

@@ -42,7 +42,7 @@ use boundary::Boundary;
 use glam::Vec2;
 use rayon::prelude::*;
 use std::ops::Range;
-use verlet::{ListTerm, Record, VerletList, column, field};
+use verlet::{ListTerm, Record, VerletList, field};
 
 const PHASES: &[&str] = &[
     "external forces",
@@ -287,14 +287,11 @@ fn summation_density<K: Kernel>(
             js: &[u32],
             valid: L,
         ) -> ([L; 1], [L; 1], L) {
-            let dx = L::splat(me[field::X]) - column(rec, js, field::X);
-            let dy = L::splat(me[field::Y]) - column(rec, js, field::Y);
+            let nb = L::gather_records(rec, js);
+            let dx = L::splat(me[field::X]) - nb[field::X];
+            let dy = L::splat(me[field::Y]) - nb[field::Y];
             let (w, ok) = kernel_at(self.0, dx, dy, valid);
-            (
-                [w * column(rec, js, field::M)],
-                [w * L::splat(me[field::M])],
-                ok,
-            )
+            ([w * nb[field::M]], [w * L::splat(me[field::M])], ok)
         }
     }
     let fluid = verlet.symmetric_pass(bands, [&mut density[..]], &Summation(k));
@@ -434,17 +431,18 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
         self.term_with(&self.rec[i], valid, nb)
     }
 
-    /// The term of the particle with record `me` against the list neighbours
-    /// `js` (records `rec`), masked by `valid`.
+    /// The term of the particle with record `me` against list neighbours
+    /// whose records' fields are the lanes `nb` ([`Lane::gather_records`]),
+    /// masked by `valid`.
     #[inline(always)]
-    fn term_list<L: Lane>(&self, me: &Record, rec: &[Record], js: &[u32], valid: L) -> (L, L) {
+    fn term_list<L: Lane>(&self, me: &Record, nb: &[L; 8], valid: L) -> (L, L) {
         let nb = Neighbours {
-            x: column(rec, js, field::X),
-            y: column(rec, js, field::Y),
-            vx: column(rec, js, field::VX),
-            vy: column(rec, js, field::VY),
-            inv_rho: column(rec, js, field::INV_RHO),
-            p_over_rho2: column(rec, js, field::P_OVER_RHO2),
+            x: nb[field::X],
+            y: nb[field::Y],
+            vx: nb[field::VX],
+            vy: nb[field::VY],
+            inv_rho: nb[field::INV_RHO],
+            p_over_rho2: nb[field::P_OVER_RHO2],
         };
         self.term_with(me, valid, nb)
     }
@@ -484,8 +482,9 @@ impl<K: Kernel> ListTerm<2> for ForceTerm<'_, K> {
         js: &[u32],
         valid: L,
     ) -> ([L; 2], [L; 2], L) {
-        let (sx, sy) = self.term_list(me, rec, js, valid);
-        let (mj, mi) = (column::<L>(rec, js, field::M), L::splat(me[field::M]));
+        let nb = L::gather_records(rec, js);
+        let (sx, sy) = self.term_list(me, &nb, valid);
+        let (mj, mi) = (nb[field::M], L::splat(me[field::M]));
         // Pairs are counted by the density pass: no mask to count here.
         ([mj * sx, mj * sy], [-(mi * sx), -(mi * sy)], L::ZERO)
     }

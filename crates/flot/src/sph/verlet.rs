@@ -85,7 +85,7 @@ pub(super) struct VerletList {
 /// A symmetric pair term over list neighbours, for lanes of either width.
 pub(super) trait ListTerm<const N: usize>: Sync {
     /// What the particle with record `me` receives and what each neighbour
-    /// lane (records `rec[js[l]]`, see [`column`]) receives, and the mask of
+    /// lane (records `rec[js[l]]`, see [`Lane::gather_records`]) receives, and the mask of
     /// the pairs to count (a constant zero where the caller does not need the
     /// count: it then compiles away); `valid` marks the lanes that are real pairs.
     fn eval<L: Lane>(
@@ -267,10 +267,4 @@ impl<T> ListPass<'_, T> {
 fn pairs_in(mask: u32) -> u64 {
     const BITS: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
     (BITS[(mask & 15) as usize] + BITS[((mask >> 4) & 15) as usize]) as u64
-}
-
-/// Field `f` of the records of the neighbours `js`, one per lane.
-#[inline(always)]
-pub(super) fn column<L: Lane>(rec: &[Record], js: &[u32], f: usize) -> L {
-    L::from_fn(|l| rec[js[l] as usize][f])
 }

@@ -62,7 +62,7 @@ pub trait Lane:
     fn bitmask(self) -> u32;
     /// Lanes 0, 1, …: the lane index as f32.
     fn index() -> Self;
-    /// Lane `l` from `f(l)` (a gather, from records for instance).
+    /// Lane `l` from `f(l)`.
     fn from_fn(f: impl FnMut(usize) -> f32) -> Self;
     /// The eight fields of the records `rec[js[l]]`, one record per lane: field
     /// `f` of every lane in element `f`. (Lanes of all fields at once: a
@@ -177,7 +177,8 @@ impl GatherRecords for Half {
     }
 }
 
-/// [`Lane::gather_records`] for each width.
+/// The width-specific part of [`Lane::gather_records`] (the `impl_lane!`
+/// macro writes what both widths share).
 trait GatherRecords: Sized {
     fn gather(rec: &[[f32; 8]], js: &[u32]) -> [Self; 8];
 }
@@ -354,6 +355,27 @@ pub fn total(acc: Pack) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Both widths put field f of record js[l] in lane l of element f, for
+    /// repeated and unordered indices.
+    #[test]
+    fn gathered_records_hold_each_field_of_each_lane() {
+        let rec: Vec<[f32; 8]> = (0..13)
+            .map(|r| std::array::from_fn(|f| (100 * r + f) as f32))
+            .collect();
+        let js: [u32; 8] = [12, 0, 5, 5, 7, 1, 12, 3];
+        fn check<L: Lane>(rec: &[[f32; 8]], js: &[u32], lanes: usize) {
+            let got = L::gather_records(rec, js);
+            for (f, lane) in got.iter().enumerate() {
+                let mut seen = Vec::new();
+                lane.each(|_, x| seen.push(x));
+                let want: Vec<f32> = js[..lanes].iter().map(|&j| rec[j as usize][f]).collect();
+                assert_eq!(seen, want, "field {f}, {lanes} lanes");
+            }
+        }
+        check::<Half>(&rec, &js, 4);
+        check::<Pack>(&rec, &js, 8);
+    }
 
     #[test]
     fn chunks_cover_each_index_of_a_range_once() {

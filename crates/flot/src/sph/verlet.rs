@@ -85,8 +85,8 @@ pub(super) struct VerletList {
 /// A symmetric pair term over list neighbours, for lanes of either width.
 pub(super) trait ListTerm<const N: usize>: Sync {
     /// What the particle with record `me` receives and what each neighbour
-    /// lane (records `rec[js[l]]`, see [`Lane::gather_records`]) receives, and the mask of
-    /// the pairs to count (a constant zero where the caller does not need the
+    /// lane (records `rec[js[l]]`, see [`Lane::gather_records`]) receives, and
+    /// the mask of the pairs to count (a constant zero where the caller does not need the
     /// count: it then compiles away); `valid` marks the lanes that are real pairs.
     fn eval<L: Lane>(
         &self,

@@ -35,6 +35,12 @@ pub struct BenchArgs {
     /// Timed steps (after the warm-up steps).
     #[arg(long, default_value_t = 100)]
     pub steps: u64,
+    /// SPH and FLIP: measure this many times, each from the scene's start (the
+    /// same steps, bit for bit), and report the run of median throughput with
+    /// every run's figure: on a shared machine one run can be slowed by its
+    /// neighbours' load (1 ..= 100).
+    #[arg(long, default_value_t = 1)]
+    pub repeat: u32,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -79,6 +85,9 @@ struct Report {
     /// CPU time of the process over the timed loop (Linux): on a loaded machine
     /// wall time overstates the cost, CPU time does not.
     cpu_seconds: Option<f64>,
+    /// Throughput of each of the `--repeat` runs (particle-steps/s), in run
+    /// order; the rest of the report is the median run's.
+    repeats: Vec<f64>,
 }
 
 /// User + system CPU time of this process so far (Linux, /proc/self/stat fields
@@ -144,11 +153,20 @@ pub fn run(args: BenchArgs) -> Result<()> {
     if args.steps == 0 {
         bail!("--steps must be at least 1");
     }
+    if !(1..=100).contains(&args.repeat) {
+        bail!("--repeat {}: allowed 1 ..= 100", args.repeat);
+    }
     let scene = match args.solver {
         BenchSolver::Sph => {
             let mut scene = dam_break(args.particles)?;
             apply_sets(&mut scene, &args.set)?;
             scene
+        }
+        BenchSolver::Grid if args.repeat != 1 => {
+            bail!(
+                "--repeat {}: the grid bench runs once (SPH and FLIP repeat)",
+                args.repeat
+            )
         }
         BenchSolver::Grid => return run_grid(&args),
         BenchSolver::Flip => {
@@ -164,61 +182,83 @@ pub fn run(args: BenchArgs) -> Result<()> {
             scene
         }
     };
-    let report = with_threads(args.threads, || -> Result<Report> {
-        let mut sim = Simulation::new(scene)?;
-        for _ in 0..args.warmup {
-            sim.step()?;
-        }
-        sim.solver_mut().counters_mut().reset();
-        let t0 = sim.time();
-        let (mut pairs, mut iterations, mut wall) = (0u64, 0u64, 0.0f64);
-        let rss0 = rss_kib();
-        let cpu0 = process_cpu_seconds();
-        let builds0 = sim.solver().neighbour_list_builds();
-        for _ in 0..args.steps {
-            // Only the steps are timed; between them only cheap counters are read
-            // (a full diagnostics read walks every particle and cools the caches).
-            let start = Instant::now();
-            sim.step()?;
-            wall += start.elapsed().as_secs_f64();
-            pairs += sim.solver().pairs_last_step();
-            iterations += sim.solver().iterations_last_step();
-        }
-        // CPU time spans the loop, the counter reads included.
-        let cpu = cpu0.and_then(|a| Some(process_cpu_seconds()? - a));
-        let rss_growth_kib = growth_kib(rss0);
-        let d = sim.diagnostics();
-        let c = sim.solver().counters();
-        let steps = args.steps as f64;
-        Ok(Report {
-            solver: sim.solver().kind().to_string(),
-            scene: sim.scene().name.clone(),
-            threads: rayon::current_num_threads(),
-            particles: d.particles,
-            neighbours_per_particle: d.neighbours_per_particle,
-            steps: args.steps,
-            wall_seconds: wall,
-            steps_per_second: steps / wall,
-            particle_steps_per_second: d.particles as f64 * steps / wall,
-            pair_interactions_per_second: pairs as f64 / wall,
-            simulated_seconds_per_wall_second: (sim.time() - t0) / wall,
-            mean_dt: (sim.time() - t0) / steps,
-            cells: sim.grid().map_or(0, |g| g.nx * g.ny),
-            mean_pressure_iterations: iterations as f64 / steps,
-            neighbour_list_builds: builds0
-                .zip(sim.solver().neighbour_list_builds())
-                .map(|(a, b)| b - a),
-            phases: c
-                .names()
-                .iter()
-                .zip(c.total())
-                .map(|(n, t)| (n.to_string(), t / steps))
-                .collect(),
-            peak_rss_mib: peak_rss_mib(),
-            rss_growth_kib,
-            cpu_seconds: cpu,
-        })
+    let mut report = with_threads(args.threads, || -> Result<Report> {
+        let mut runs = (0..args.repeat)
+            .map(|_| measure(&args, scene.clone()))
+            .collect::<Result<Vec<Report>>>()?;
+        let repeats: Vec<f64> = runs.iter().map(|r| r.particle_steps_per_second).collect();
+        runs.sort_by(|a, b| {
+            a.particle_steps_per_second
+                .total_cmp(&b.particle_steps_per_second)
+        });
+        let mut median = runs.swap_remove(runs.len() / 2);
+        median.repeats = repeats;
+        Ok(median)
     })??;
+    report.peak_rss_mib = peak_rss_mib();
+    print_report(&args, &report)
+}
+
+/// One measurement: the scene from its start, the warm-up, then the timed steps.
+fn measure(args: &BenchArgs, scene: Scene) -> Result<Report> {
+    let mut sim = Simulation::new(scene)?;
+    for _ in 0..args.warmup {
+        sim.step()?;
+    }
+    sim.solver_mut().counters_mut().reset();
+    let t0 = sim.time();
+    let (mut pairs, mut iterations, mut wall) = (0u64, 0u64, 0.0f64);
+    let rss0 = rss_kib();
+    let cpu0 = process_cpu_seconds();
+    let builds0 = sim.solver().neighbour_list_builds();
+    for _ in 0..args.steps {
+        // Only the steps are timed; between them only cheap counters are read
+        // (a full diagnostics read walks every particle and cools the caches).
+        let start = Instant::now();
+        sim.step()?;
+        wall += start.elapsed().as_secs_f64();
+        pairs += sim.solver().pairs_last_step();
+        iterations += sim.solver().iterations_last_step();
+    }
+    // CPU time spans the loop, the counter reads included.
+    let cpu = cpu0.and_then(|a| Some(process_cpu_seconds()? - a));
+    let rss_growth_kib = growth_kib(rss0);
+    let d = sim.diagnostics();
+    let c = sim.solver().counters();
+    let steps = args.steps as f64;
+    Ok(Report {
+        solver: sim.solver().kind().to_string(),
+        scene: sim.scene().name.clone(),
+        threads: rayon::current_num_threads(),
+        particles: d.particles,
+        neighbours_per_particle: d.neighbours_per_particle,
+        steps: args.steps,
+        wall_seconds: wall,
+        steps_per_second: steps / wall,
+        particle_steps_per_second: d.particles as f64 * steps / wall,
+        pair_interactions_per_second: pairs as f64 / wall,
+        simulated_seconds_per_wall_second: (sim.time() - t0) / wall,
+        mean_dt: (sim.time() - t0) / steps,
+        cells: sim.grid().map_or(0, |g| g.nx * g.ny),
+        mean_pressure_iterations: iterations as f64 / steps,
+        neighbour_list_builds: builds0
+            .zip(sim.solver().neighbour_list_builds())
+            .map(|(a, b)| b - a),
+        phases: c
+            .names()
+            .iter()
+            .zip(c.total())
+            .map(|(n, t)| (n.to_string(), t / steps))
+            .collect(),
+        peak_rss_mib: None,
+        rss_growth_kib,
+        cpu_seconds: cpu,
+        repeats: Vec::new(),
+    })
+}
+
+/// Prints `report` as a table, or as JSON with `--json`.
+fn print_report(args: &BenchArgs, report: &Report) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -254,6 +294,18 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "throughput      {:.2} M particle-steps/s",
             report.particle_steps_per_second / 1e6
         );
+        if report.repeats.len() > 1 {
+            let runs: Vec<String> = report
+                .repeats
+                .iter()
+                .map(|r| format!("{:.2}", r / 1e6))
+                .collect();
+            println!(
+                "repeats         median of {} runs: {} M (the rest of the report is the median run's)",
+                runs.len(),
+                runs.join(", ")
+            );
+        }
         if let Some(cpu) = report.cpu_seconds.filter(|&c| c > 0.0) {
             let work = if report.particles > 0 {
                 (report.particles, "particle")

@@ -250,6 +250,37 @@ fn bench_flip_reports_steps_per_second() {
     );
 }
 
+/// `--repeat 3`: three runs of the same steps, reported with each run's
+/// throughput, the report being the median run's.
+#[test]
+fn bench_repeat_reports_every_run_and_the_median() {
+    let o = flot(&[
+        "bench",
+        "sph",
+        "--particles",
+        "1000",
+        "--steps",
+        "3",
+        "--warmup",
+        "1",
+        "--repeat",
+        "3",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let mut runs: Vec<f64> = v["repeats"]
+        .as_array()
+        .expect("repeats")
+        .iter()
+        .map(|r| r.as_f64().expect("number"))
+        .collect();
+    assert_eq!(runs.len(), 3);
+    assert!(runs.iter().all(|&r| r > 0.0), "{runs:?}");
+    runs.sort_by(f64::total_cmp);
+    assert_eq!(v["particle_steps_per_second"].as_f64(), Some(runs[1]));
+}
+
 /// After the warm-up every buffer is sized: 500 more steps add no resident
 /// memory beyond allocator noise (a leak of 2 KB per step, a fifth of one
 /// field of the 2000 particles, would add 1 MB).
@@ -444,6 +475,8 @@ fn bad_input_is_a_clear_error_not_a_panic() {
         ),
         (vec!["bench", "sph", "--particles", "0"], "--particles"),
         (vec!["bench", "sph", "--steps", "0"], "--steps"),
+        (vec!["bench", "sph", "--repeat", "0"], "--repeat"),
+        (vec!["bench", "grid", "--repeat", "2"], "--repeat"),
         (vec!["bench", "grid", "--n", "2"], "solver.resolution"),
         (vec!["bench", "grid", "--re", "-5"], "solver.re"),
         (vec!["bench", "flip", "--particles", "5"], "--particles"),

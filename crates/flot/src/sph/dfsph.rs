@@ -20,7 +20,7 @@
 //! velocity, and they push with the particle's own κᵢ. Only compression is
 //! corrected (eᵢ ≥ 0), so free surfaces are not pulled together.
 
-use super::pairs::{gather_dot, gather_scale};
+use super::pairs::{gather_dot, gather_scale, viscous_sums};
 use super::{MIN_CHUNK, SphSolver};
 use crate::error::SimError;
 use crate::kernels::{CubicSpline, Kernel, KernelKind, Spiky, WendlandC2};
@@ -164,12 +164,8 @@ impl SphSolver {
             let (v, inv_rho) = (&s.v, &s.lanes.inv_rho);
             s.lists.map(out, |i, p, ws| {
                 let (vi, iri) = (v[i], inv_rho[i]);
-                let (mut visc, mut smooth) = (ws.f * (iri + inv_rho0) * vi, Vec2::ZERO);
-                for ((&j, &f), &w) in p.j.iter().zip(p.f).zip(p.w) {
-                    let (dv, irs) = (vi - v[j as usize], iri + inv_rho[j as usize]);
-                    visc += dv * (f * irs);
-                    smooth -= dv * (w * irs);
-                }
+                let (visc, smooth) = viscous_sums(&p, vi, iri, v, inv_rho);
+                let (visc, smooth) = (visc + ws.f * (iri + inv_rho0) * vi, -smooth);
                 let wall = (0.5 * eps * ws.w * (iri + inv_rho0)).min(1.0);
                 let a = nu * visc;
                 (vi + a * dt + 0.5 * eps * smooth - wall * vi, a)

@@ -371,6 +371,54 @@ pub(super) fn gather_scale(p: &Pairs<'_>, s: &[f32]) -> Vec2 {
     )
 }
 
+/// Σⱼ fₖ(1/ρᵢ + 1/ρⱼ)(vᵢ − vⱼ) and Σⱼ wₖ(1/ρᵢ + 1/ρⱼ)(vᵢ − vⱼ) over the pairs
+/// `p` of particle i (velocity `vi`, 1/ρᵢ `iri`): the viscous and XSPH sums of
+/// the DFSPH step's non-pressure pass, four pairs per step as in
+/// [`gather_quads`] (two pairs' x and y per [`Quad`], each pair's f, w and
+/// 1/ρⱼ duplicated across its two lanes), partial sums added in a fixed order.
+#[inline(always)]
+pub(super) fn viscous_sums(
+    p: &Pairs<'_>,
+    vi: Vec2,
+    iri: f32,
+    v: &[Vec2],
+    inv_rho: &[f32],
+) -> (Vec2, Vec2) {
+    let (j4, f4, w4) = (
+        p.j.chunks_exact(4),
+        p.f.chunks_exact(4),
+        p.w.chunks_exact(4),
+    );
+    let (jr, fr, wr) = (j4.remainder(), f4.remainder(), w4.remainder());
+    let vi2 = Quad::from([vi.x, vi.y, vi.x, vi.y]);
+    let iri4 = Quad::splat(iri);
+    let [mut visc, mut smooth] = [Quad::ZERO; 2];
+    for ((j, f), w) in j4.zip(f4).zip(w4) {
+        let [a, b, c, d] = [0, 1, 2, 3].map(|l| j[l] as usize);
+        let ir = iri4 + Quad::from([inv_rho[a], inv_rho[b], inv_rho[c], inv_rho[d]]);
+        let (f, w) = (
+            Quad::from([f[0], f[1], f[2], f[3]]),
+            Quad::from([w[0], w[1], w[2], w[3]]),
+        );
+        let (cf, cw) = (f * ir, w * ir);
+        let lo = vi2 - Quad::from([v[a].x, v[a].y, v[b].x, v[b].y]);
+        let hi = vi2 - Quad::from([v[c].x, v[c].y, v[d].x, v[d].y]);
+        visc += lo * cf.unpack_lo(cf) + hi * cf.unpack_hi(cf);
+        smooth += lo * cw.unpack_lo(cw) + hi * cw.unpack_hi(cw);
+    }
+    let (mut rv, mut rs) = (Vec2::ZERO, Vec2::ZERO);
+    for ((&j, &f), &w) in jr.iter().zip(fr).zip(wr) {
+        let (dv, irs) = (vi - v[j as usize], iri + inv_rho[j as usize]);
+        rv += dv * (f * irs);
+        rs += dv * (w * irs);
+    }
+    let pair = |q: Quad| {
+        let a = q.to_array();
+        Vec2::new(a[0] + a[2], a[1] + a[3])
+    };
+    (pair(visc) + rv, pair(smooth) + rs)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -388,7 +436,8 @@ mod tests {
             let g: Vec<f32> = (0..2 * len)
                 .map(|k| 0.5 - (k as f32 * 0.29).cos())
                 .collect();
-            let (w, f) = (vec![0.0; len], vec![0.0; len]);
+            let w: Vec<f32> = (0..len).map(|k| 0.2 + (k as f32 * 0.53).sin()).collect();
+            let f: Vec<f32> = (0..len).map(|k| 1.3 - (k as f32 * 0.17).cos()).collect();
             let p = Pairs {
                 j: &j,
                 g: &g,
@@ -410,6 +459,29 @@ mod tests {
             let v = gather_scale(&p, &s);
             assert!((v.x as f64 - sx).abs() < tol, "scale x, {len} pairs");
             assert!((v.y as f64 - sy).abs() < tol, "scale y, {len} pairs");
+            // The viscous sums, with s as 1/ρ and a[0] as particle i's velocity.
+            let (vi, iri) = (a[0], s[0]);
+            let (visc, smooth) = viscous_sums(&p, vi, iri, &a, &s);
+            let (mut want_v, mut want_s) = ([0.0f64; 2], [0.0f64; 2]);
+            for k in 0..len {
+                let jk = j[k] as usize;
+                let irs = (iri + s[jk]) as f64;
+                let dv = [(vi.x - a[jk].x) as f64, (vi.y - a[jk].y) as f64];
+                for d in 0..2 {
+                    want_v[d] += f[k] as f64 * irs * dv[d];
+                    want_s[d] += w[k] as f64 * irs * dv[d];
+                }
+            }
+            for (got, want, what) in [(visc, want_v, "viscous"), (smooth, want_s, "XSPH")] {
+                assert!(
+                    (got.x as f64 - want[0]).abs() < tol,
+                    "{what} x, {len} pairs"
+                );
+                assert!(
+                    (got.y as f64 - want[1]).abs() < tol,
+                    "{what} y, {len} pairs"
+                );
+            }
         }
     }
 }

@@ -96,7 +96,7 @@ def load_rows(out, quiet=False):
 
 
 def dfsph_ratios(rows):
-    """flot DFSPH's simulated-time rate over each DFSPH peer's: (peer, wall ratio, CPU ratio)."""
+    """flot DFSPH's simulated-time rate over each peer's: (peer's row, wall ratio, CPU ratio)."""
     flot = next((r for r in rows if r["peer"] == "flot DFSPH"), None)
     if not flot:
         return []
@@ -106,7 +106,7 @@ def dfsph_ratios(rows):
             continue
         rw = flot["sim_per_wall"] / r["sim_per_wall"] if r["sim_per_wall"] and flot["sim_per_wall"] else None
         rc = flot["sim_per_cpu"] / r["sim_per_cpu"] if r["sim_per_cpu"] and flot["sim_per_cpu"] else None
-        out.append((r["peer"], rw, rc))
+        out.append((r, rw, rc))
     return out
 
 
@@ -117,9 +117,9 @@ def rounds(dirs):
     print()
     print("flot DFSPH relative to each peer, per round (wall clock / CPU time):")
     for k, d in enumerate(dirs, 1):
-        for peer, rw, rc in dfsph_ratios(load_rows(d, quiet=True)):
-            per_peer.setdefault(peer, []).append((rw, rc))
-            print("  round %d  vs %-45s %sx / %sx" % (k, peer, fmt(rw, ".2f"), fmt(rc, ".2f")))
+        for r, rw, rc in dfsph_ratios(load_rows(d, quiet=True)):
+            per_peer.setdefault(r["peer"], []).append((rw, rc))
+            print("  round %d  vs %-45s %sx / %sx" % (k, r["peer"], fmt(rw, ".2f"), fmt(rc, ".2f")))
     for peer, rs in per_peer.items():
         walls = [w for w, _ in rs if w is not None]
         cpus = [c for _, c in rs if c is not None]
@@ -159,9 +159,9 @@ def main():
     if flot:
         print()
         print("flot DFSPH relative to each peer (simulated seconds per second; > 1: flot faster):")
-        for (peer, rw, rc), r in zip(dfsph_ratios(rows), [r for r in rows if not r["peer"].startswith("flot")]):
+        for r, rw, rc in dfsph_ratios(rows):
             print("  vs %-45s wall-clock %sx   CPU-time %sx   (front: flot %.2f m, peer %.2f m)"
-                  % (peer, fmt(rw, ".2f"), fmt(rc, ".2f"), flot["front"], r["front"]))
+                  % (r["peer"], fmt(rw, ".2f"), fmt(rc, ".2f"), flot["front"], r["front"]))
     wc, py = (next((r for r in rows if r["peer"] == p), None) for p in ("flot WCSPH", "PySPH 1.0b2 WCSPH"))
     if wc and py:
         print()

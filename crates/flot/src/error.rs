@@ -74,9 +74,10 @@ pub enum SimError {
         /// Index of the particle or cell (in the solver's current order).
         index: usize,
     },
-    /// Density grew beyond the allowed ratio to the rest density.
+    /// Density left (0, limit·ρ₀]: grew beyond the allowed ratio to the rest
+    /// density, or (integrated by the continuity equation) fell to zero.
     #[error(
-        "unstable at step {step} (t = {time:.6} s): density of particle {index} is {ratio:.3}× the rest density (limit {limit}); lower dt/cfl or raise stiffness"
+        "unstable at step {step} (t = {time:.6} s): density of particle {index} is {ratio:.3}× the rest density (allowed: 0 < ρ/ρ₀ ≤ {limit}); lower dt/cfl or raise stiffness"
     )]
     RunawayDensity {
         /// Step number.

@@ -12,7 +12,7 @@ use flot::grid::GridParams;
 use flot::kernels::KernelKind;
 use flot::params::{ParamSpec, format_number};
 use flot::scene::{Domain, RunParams, SolverConfig};
-use flot::sph::{NegativePressure, SphMethod, SphParams, WallMode, WallVelocity};
+use flot::sph::{DensityMethod, NegativePressure, SphMethod, SphParams, WallMode, WallVelocity};
 
 /// Parameters whose change rebuilds the simulation: their sliders apply on
 /// release instead of every frame of a drag.
@@ -401,6 +401,16 @@ impl FlotApp {
                     |n| match n {
                         NegativePressure::Clamp => "clamped to 0",
                         NegativePressure::Allow => "allowed",
+                    },
+                );
+                changed |= choice_combo(
+                    ui,
+                    "density",
+                    &mut q.density_method,
+                    &[DensityMethod::Summation, DensityMethod::Continuity],
+                    |d| match d {
+                        DensityMethod::Summation => "summation (Monaghan 1992)",
+                        DensityMethod::Continuity => "continuity + δ-SPH (faster)",
                     },
                 );
                 changed |= choice_combo(

@@ -26,7 +26,7 @@ mod pairs;
 mod params;
 mod verlet;
 
-pub use params::{NegativePressure, SphMethod, SphParams, WallMode, WallVelocity};
+pub use params::{DensityMethod, NegativePressure, SphMethod, SphParams, WallMode, WallVelocity};
 
 use crate::counters::Counters;
 use crate::diagnostics::{Diagnostics, density_errors, energies};
@@ -114,6 +114,9 @@ struct Backup {
     v: Vec<Vec2>,
     mass: Vec<f32>,
     id: Vec<u32>,
+    /// Continuity density: state, not derived.
+    density: Vec<f32>,
+    density_ready: bool,
     time: f64,
     step: u64,
 }
@@ -133,8 +136,12 @@ pub struct SphSolver {
     next_id: u32,
     time: f64,
     step: u64,
-    // Derived each step (at the predicted positions).
+    // Derived each step (at the predicted positions); with continuity density,
+    // `density` is state, integrated in time, valid once `density_ready`.
     density: Vec<f32>,
+    density_ready: bool,
+    /// Continuity density: Dρ/Dt of the step.
+    density_rate: Vec<f32>,
     pressure: Vec<f32>,
     /// Fluid pairs found by the last density pass (each unordered pair once).
     fluid_pairs: u64,
@@ -350,6 +357,48 @@ fn summation_density<K: Kernel>(
     }
 }
 
+/// Tait p = B((ρ/ρ₀)^γ − 1) (Monaghan 1994, eq. 2.2; Becker & Teschner 2007,
+/// eq. 7) of each `density`, clamped at zero unless tension is allowed, into
+/// `pressure` and the records' p/ρ², 1/ρ and ρ (and the periodic images').
+fn tait_pressure(
+    p: &SphParams,
+    density: &[f32],
+    pressure: &mut Vec<f32>,
+    rec: &mut [Record],
+    periodic: Option<&mut Periodic>,
+) {
+    let (rho0, b, gamma) = (p.rest_density, p.stiffness(), p.gamma);
+    let clamp = p.negative_pressure == NegativePressure::Clamp;
+    // (ρ/ρ₀)^γ by multiplications for the usual γ = 7: powf was 5% of a step.
+    let tait_power = |x: f32| {
+        if gamma == 7.0 {
+            let x2 = x * x;
+            x2 * x2 * x2 * x
+        } else {
+            x.powf(gamma)
+        }
+    };
+    pressure.resize(density.len(), 0.0);
+    pressure
+        .par_iter_mut()
+        .zip(density.par_iter())
+        .zip(rec.par_iter_mut())
+        .with_min_len(MIN_CHUNK)
+        .for_each(|((pr, &rho), rec)| {
+            let mut pi = b * (tait_power(rho / rho0) - 1.0);
+            if clamp {
+                pi = pi.max(0.0);
+            }
+            *pr = pi;
+            rec[field::P_OVER_RHO2] = pi / (rho * rho);
+            rec[field::INV_RHO] = 1.0 / rho;
+            rec[field::RHO] = rho;
+        });
+    if let Some(per) = periodic {
+        per.refresh(rec);
+    }
+}
+
 /// The force pair term Sᵢⱼ, antisymmetric (Sⱼᵢ = −Sᵢⱼ): aᵢ += mⱼSᵢⱼ, aⱼ −= mᵢSᵢⱼ.
 /// Pressure (Monaghan 1992, eq. 3.3) with Π (eq. 4.1), and Morris et al. (1997,
 /// eq. 8) ν (1/ρᵢ + 1/ρⱼ) (xᵢⱼ·∇Wᵢⱼ)/(r² + η²) vᵢⱼ. Walls are neighbours with zero
@@ -366,11 +415,27 @@ struct Neighbours<L> {
     p_over_rho2: L,
 }
 
+/// What the force term finds for a pair (or lanes of pairs): the term Sᵢⱼ,
+/// and the parts the continuity equation reuses.
+struct PairTerm<L> {
+    sx: L,
+    sy: L,
+    /// xᵢⱼ = xᵢ − xⱼ.
+    dx: L,
+    dy: L,
+    /// g = (dW/dr)/r, so that ∇ᵢWᵢⱼ = g·xᵢⱼ; zero beyond the support.
+    g: L,
+    /// vᵢⱼ·xᵢⱼ.
+    v_dot_x: L,
+}
+
 struct ForceTerm<'a, K> {
     k: &'a K,
     /// The fluid particles' records (the particle i side of every term).
     rec: &'a [Record],
     r2_min: f32,
+    /// h² (m²).
+    r2_max: f32,
     h2: Pack,
     eta2: f32,
     half_alpha_c_l: f32,
@@ -385,6 +450,7 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
             k,
             rec,
             r2_min: 1e-12 * h * h,
+            r2_max: h * h,
             h2: Pack::splat(h * h),
             eta2: 0.01 * l * l,
             // Π uses 1/ρ̄ᵢⱼ = 2/(ρᵢ + ρⱼ), taken as ½(1/ρᵢ + 1/ρⱼ): equal to O((Δρ/ρ)²),
@@ -400,9 +466,9 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
     /// is a neighbour (the branch is cheap next to the term it skips: in the
     /// cell-row fluid pass this took the force phase at 100k particles from
     /// 16.5 to 13.2 ms). A chunk whose neighbours all sit in its low half is
-    /// evaluated on four lanes.
+    /// evaluated on four lanes. Also returns the mask of the lanes within h.
     #[inline(always)]
-    fn eval(&self, i: usize, base: usize, valid: Pack, o: &Lanes) -> Option<(Pack, Pack)> {
+    fn eval(&self, i: usize, base: usize, valid: Pack, o: &Lanes) -> Option<(PairTerm<Pack>, u32)> {
         let me = &self.rec[i];
         let dx = Pack::splat(me[field::X]) - lane(&o.x, base);
         let dy = Pack::splat(me[field::Y]) - lane(&o.y, base);
@@ -411,15 +477,23 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
             return None;
         }
         if near >> 4 == 0 {
-            let (sx, sy) = self.term::<Half>(i, base, low(valid), o);
-            return Some((widen(sx), widen(sy)));
+            let t = self.term::<Half>(i, base, low(valid), o);
+            let t = PairTerm {
+                sx: widen(t.sx),
+                sy: widen(t.sy),
+                dx: widen(t.dx),
+                dy: widen(t.dy),
+                g: widen(t.g),
+                v_dot_x: widen(t.v_dot_x),
+            };
+            return Some((t, near));
         }
-        Some(self.term::<Pack>(i, base, valid, o))
+        Some((self.term::<Pack>(i, base, valid, o), near))
     }
 
     /// The term on the lanes of `L` from `base`, masked by `valid`.
     #[inline(always)]
-    fn term<L: Lane>(&self, i: usize, base: usize, valid: L, o: &Lanes) -> (L, L) {
+    fn term<L: Lane>(&self, i: usize, base: usize, valid: L, o: &Lanes) -> PairTerm<L> {
         let nb = Neighbours {
             x: L::load(&o.x, base),
             y: L::load(&o.y, base),
@@ -435,7 +509,7 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
     /// whose records' fields are the lanes `nb` ([`Lane::gather_records`]),
     /// masked by `valid`.
     #[inline(always)]
-    fn term_list<L: Lane>(&self, me: &Record, nb: &[L; 8], valid: L) -> (L, L) {
+    fn term_list<L: Lane>(&self, me: &Record, nb: &[L; 8], valid: L) -> PairTerm<L> {
         let nb = Neighbours {
             x: nb[field::X],
             y: nb[field::Y],
@@ -450,7 +524,7 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
     /// The term of the particle with record `me` against the neighbours `nb`,
     /// masked by `valid`.
     #[inline(always)]
-    fn term_with<L: Lane>(&self, me: &Record, valid: L, nb: Neighbours<L>) -> (L, L) {
+    fn term_with<L: Lane>(&self, me: &Record, valid: L, nb: Neighbours<L>) -> PairTerm<L> {
         let dx = L::splat(me[field::X]) - nb.x;
         let dy = L::splat(me[field::Y]) - nb.y;
         let r2 = dx * dx + dy * dy;
@@ -464,12 +538,20 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
         let vx = L::splat(me[field::VX]) - nb.vx;
         let vy = L::splat(me[field::VY]) - nb.vy;
         let irs = L::splat(me[field::INV_RHO]) + nb.inv_rho;
-        let mu = (vx * dx + vy * dy).min(L::ZERO) * inv_d;
+        let v_dot_x = vx * dx + vy * dy;
+        let mu = v_dot_x.min(L::ZERO) * inv_d;
         let coef = g
             * (L::splat(me[field::P_OVER_RHO2]) + nb.p_over_rho2
                 - L::splat(self.half_alpha_c_l) * mu * irs);
         let visc = g * L::splat(self.nu) * irs * r2 * inv_d;
-        (visc * vx - coef * dx, visc * vy - coef * dy)
+        PairTerm {
+            sx: visc * vx - coef * dx,
+            sy: visc * vy - coef * dy,
+            dx,
+            dy,
+            g,
+            v_dot_x,
+        }
     }
 }
 
@@ -483,10 +565,71 @@ impl<K: Kernel> ListTerm<2> for ForceTerm<'_, K> {
         valid: L,
     ) -> ([L; 2], [L; 2], L) {
         let nb = L::gather_records(rec, js);
-        let (sx, sy) = self.term_list(me, &nb, valid);
+        let t = self.term_list(me, &nb, valid);
         let (mj, mi) = (nb[field::M], L::splat(me[field::M]));
         // Pairs are counted by the density pass: no mask to count here.
-        ([mj * sx, mj * sy], [-(mi * sx), -(mi * sy)], L::ZERO)
+        (
+            [mj * t.sx, mj * t.sy],
+            [-(mi * t.sx), -(mi * t.sy)],
+            L::ZERO,
+        )
+    }
+}
+
+/// The force term with the continuity equation's density rate summed along:
+/// Dρᵢ/Dt = ρᵢ Σⱼ Vⱼ vᵢⱼ·∇ᵢWᵢⱼ with Vⱼ = mⱼ/ρⱼ (Colagrossi & Landrini 2003,
+/// eq. 2.6; the same for j, both signs flipping), plus the δ-SPH diffusion
+/// 2δℓc Σⱼ (ρⱼ − ρᵢ)(xⱼᵢ·∇ᵢWᵢⱼ)/r² Vⱼ (Molteni & Colagrossi 2009, eq. 8),
+/// which with ∇ᵢWᵢⱼ = g·xᵢⱼ is 2δℓc Σⱼ g(ρᵢ − ρⱼ)Vⱼ, antisymmetric but for the
+/// volumes. The form ρᵢ Σⱼ Vⱼ… rather than Σⱼ mⱼ… (Monaghan 1992, eq. 2.7): its
+/// rate is proportional to ρᵢ, as −ρ∇·v is, so a free-surface particle in an
+/// expanding splash tends to zero density instead of crossing it (the mⱼ form
+/// drove a tank at rest to a negative density at t = 0.46 s).
+///
+/// One pass gives the force and the rate from the same velocities vⁿ, so
+/// ρⁿ⁺¹ = ρⁿ + Δt·R(vⁿ) with vⁿ⁺¹ = vⁿ + Δt·a(ρⁿ) is forward Euler on the
+/// acoustic pair (ρ, v), which grows by √(1 + (ωΔt)²) a step: without a
+/// remedy a tank at rest blew up in 0.3 s. The symplectic update takes
+/// R(vⁿ⁺¹) = R(vⁿ) + Δt·R(aⁿ), and for the pressure acceleration of linear
+/// acoustics R(a) = −ρ∇·a = c²∇²ρ: a density diffusion of coefficient c²Δt,
+/// added to δ-SPH's δℓc in the same Laplacian (Brookshaw 1985:
+/// ∇²f ≈ 2Σⱼ Vⱼ(fᵢ − fⱼ)g). Both act on ρ − ρᴴ, the departure from the
+/// hydrostatic density ρᴴ (linearised, ρᴴᵢ − ρᴴⱼ = ρ₀ G·xᵢⱼ/c², Fourtakis et
+/// al. 2019, eq. 7), whose Laplacian is not zero at a free surface or wall
+/// where the kernel is cut; as R(a) is zero in a tank at rest, so is this.
+struct ContinuityTerm<'a, K> {
+    force: ForceTerm<'a, K>,
+    /// 2(δℓc + c²Δt) (m²/s).
+    diffusion: f32,
+    /// ρ₀G/c² (kg/m⁴): ρᴴᵢ − ρᴴⱼ = hydrostatic·xᵢⱼ.
+    hydrostatic: Vec2,
+}
+
+impl<K: Kernel> ListTerm<3> for ContinuityTerm<'_, K> {
+    #[inline(always)]
+    fn eval<L: Lane>(
+        &self,
+        me: &Record,
+        rec: &[Record],
+        js: &[u32],
+        valid: L,
+    ) -> ([L; 3], [L; 3], L) {
+        let nb = L::gather_records(rec, js);
+        let t = self.force.term_list(me, &nb, valid);
+        let (mj, mi) = (nb[field::M], L::splat(me[field::M]));
+        let (rho_i, rho_j) = (L::splat(me[field::RHO]), nb[field::RHO]);
+        let flux = t.g * t.v_dot_x;
+        let hydrostatic = L::splat(self.hydrostatic.x) * t.dx + L::splat(self.hydrostatic.y) * t.dy;
+        let diff = t.g * L::splat(self.diffusion) * (rho_i - rho_j - hydrostatic);
+        let rate_i = mj * nb[field::INV_RHO] * (rho_i * flux + diff);
+        let rate_j = mi * L::splat(me[field::INV_RHO]) * (rho_j * flux - diff);
+        // No density pass counts the pairs in this mode: this one does.
+        let near = valid & (t.dx * t.dx + t.dy * t.dy).lt(L::splat(self.force.r2_max));
+        (
+            [mj * t.sx, mj * t.sy, rate_i],
+            [-(mi * t.sx), -(mi * t.sy), rate_j],
+            near,
+        )
     }
 }
 
@@ -574,6 +717,8 @@ impl SphSolver {
             time: 0.0,
             step: 0,
             density: vec![params.rest_density; n],
+            density_ready: false,
+            density_rate: Vec::new(),
             pressure: vec![0.0; n],
             fluid_pairs: 0,
             alpha: Vec::new(),
@@ -687,12 +832,21 @@ impl SphSolver {
         self.external_forces(dt);
         self.predict(dt);
         self.neighbour_list(2);
+        // Continuity density starts from the summation, then is integrated.
+        let continuity = self.params.density_method == DensityMethod::Continuity;
         with_kernel!(self.params.kernel, self.params.support_radius(), |k| {
-            self.density_and_pressure(&k);
+            if !(continuity && self.density_ready) {
+                self.summation(&k);
+                if continuity {
+                    self.start_continuity();
+                }
+            }
+            self.pressure_from_density();
             self.wall_pressure(&k);
             self.accelerations(&k, 5, self.params.artificial_viscosity);
         });
         self.walls_and_checks(6, Some(dt))?;
+        self.density_ready = continuity;
         self.time += advance;
         self.step += 1;
         Ok(())
@@ -796,9 +950,13 @@ impl SphSolver {
             // (WCSPH computes its pressure after the sort).
             let dfsph = s.params.method == SphMethod::Dfsph;
             let pressure = dfsph.then_some(&mut s.pressure);
+            // Continuity density is state: it moves with its particle.
+            let continuity = s.params.density_method == DensityMethod::Continuity;
+            let density = continuity.then_some(&mut s.density);
             for w in [&mut s.warm.density, &mut s.warm.divergence]
                 .into_iter()
                 .chain(pressure)
+                .chain(density)
             {
                 if w.len() == o.len() {
                     gather(w, o, &mut s.scratch_f);
@@ -814,57 +972,56 @@ impl SphSolver {
     }
 
     /// Step 4: ρᵢ = Σⱼ mⱼ W(x*ᵢⱼ) + Σ_b m_b W(x*ᵢ − x_b) (self included; wall term:
-    /// Akinci et al. 2012, eq. 5), then Tait p = B((ρ/ρ₀)^γ − 1) (Monaghan 1994, eq. 2.2;
-    /// Becker & Teschner 2007, eq. 7).
+    /// Akinci et al. 2012, eq. 5).
     ///
     /// Each fluid pair is evaluated once, W being symmetric: ρᵢ += mⱼW, ρⱼ += mᵢW.
-    fn density_and_pressure<K: Kernel>(&mut self, k: &K) {
-        let n = self.x.len();
-        let p = &self.params;
-        let (rho0, b, gamma) = (p.rest_density, p.stiffness(), p.gamma);
-        let clamp = p.negative_pressure == NegativePressure::Clamp;
-        // (ρ/ρ₀)^γ by multiplications for the usual γ = 7: powf was 5% of a step.
-        let tait_power = |x: f32| {
-            if gamma == 7.0 {
-                let x2 = x * x;
-                x2 * x2 * x2 * x
-            } else {
-                x.powf(gamma)
-            }
-        };
+    fn summation<K: Kernel>(&mut self, k: &K) {
         let s = &mut *self;
         let pairs = s.counters.time(3, || {
-            let pairs = summation_density(
+            summation_density(
                 k,
                 &mut s.verlet,
                 &s.bands,
                 &s.boundary,
                 s.periodic.as_ref(),
                 &mut s.density,
-            );
-            s.pressure.resize(n, 0.0);
-            s.pressure
-                .par_iter_mut()
-                .zip(s.density.par_iter())
-                .zip(s.verlet.rec.par_iter_mut())
-                .with_min_len(MIN_CHUNK)
-                .for_each(|((pr, &rho), rec)| {
-                    let mut pi = b * (tait_power(rho / rho0) - 1.0);
-                    if clamp {
-                        pi = pi.max(0.0);
-                    }
-                    *pr = pi;
-                    rec[field::P_OVER_RHO2] = pi / (rho * rho);
-                    rec[field::INV_RHO] = 1.0 / rho;
-                });
-            if let Some(per) = &mut s.periodic {
-                per.refresh(&s.verlet.rec);
-            }
-            pairs
+            )
         });
+        self.count_pairs(pairs);
+    }
+
+    /// Step 4, continued: the Tait pressure of the density ([`tait_pressure`]).
+    fn pressure_from_density(&mut self) {
+        let s = &mut *self;
+        s.counters.time(3, || {
+            tait_pressure(
+                &s.params,
+                &s.density,
+                &mut s.pressure,
+                &mut s.verlet.rec,
+                s.periodic.as_mut(),
+            );
+        });
+    }
+
+    /// The summation density as the continuity equation's start: raised to ρ₀
+    /// where it is below (where pressure is clamped): the summation's deficit at
+    /// a free surface is the kernel's missing neighbours, not an expansion, and
+    /// the rate ρᵢΣⱼVⱼ… and the δ-SPH diffusion would carry it on.
+    fn start_continuity(&mut self) {
+        if self.params.negative_pressure == NegativePressure::Clamp {
+            let rho0 = self.params.rest_density;
+            for rho in &mut self.density {
+                *rho = rho.max(rho0);
+            }
+        }
+    }
+
+    /// Records the pairs a pass found.
+    fn count_pairs(&mut self, pairs: PairCount) {
         self.fluid_pairs = pairs.fluid;
         // Interactions as neighbour relations (both directions), as peers count them.
-        self.pairs = 2 * pairs.fluid + n as u64 + pairs.wall;
+        self.pairs = 2 * pairs.fluid + self.x.len() as u64 + pairs.wall;
     }
 
     /// Step 4b: wall pressure extrapolated from the fluid, including the
@@ -956,50 +1113,107 @@ impl SphSolver {
     /// Step 5: pressure (Monaghan 1992, eq. 3.3), artificial viscosity (Monaghan 1992,
     /// eq. 4.1) and laminar viscosity (Morris et al. 1997, eq. 8); wall particles enter
     /// the same symmetric pressure term with their extrapolated pressure, and no-slip friction.
+    /// With continuity density, the density rate along ([`ContinuityTerm`]); the
+    /// walls enter it at rest (their velocity in the viscous terms is a
+    /// device for no-slip, not a motion) and without diffusion.
     fn accelerations<K: Kernel>(&mut self, k: &K, phase: usize, alpha: f32) {
         let n = self.x.len();
         let bnd = &self.boundary;
         let per = self.periodic.as_ref();
         let p = &self.params;
+        let continuity = p.density_method == DensityMethod::Continuity;
         // The scratch is taken out, so that the pass can borrow the list whole.
         let mut walls = std::mem::take(&mut self.verlet.wall_accel);
         let verlet = &self.verlet;
         let term = ForceTerm::new(k, &verlet.rec, p, alpha);
+        // See `ContinuityTerm`.
+        let c = p.effective_sound_speed();
+        let diffusion = 2.0 * (p.density_diffusion * 0.5 * k.support() * c + c * c * self.dt);
+        let hydrostatic = self.gravity_now() * (p.rest_density / (c * c));
+        let inv_rho0 = 1.0 / p.rest_density;
         // Σ mⱼSᵢⱼ over one-sided neighbours `o` (walls, periodic images) in `ranges`
-        // of particle i; called only where there are ranges (see `summation_density`).
-        let one_sided = |i: usize, ranges: [Range<usize>; NEAR], o: &Lanes| {
-            let (mut ax, mut ay) = (Pack::ZERO, Pack::ZERO);
+        // of particle i, with the density rate (of the images as fluid with
+        // `fluid`, else of walls at rest) and the pairs within h; called only
+        // where there are ranges (see `summation_density`).
+        let one_sided = |i: usize, ranges: [Range<usize>; NEAR], o: &Lanes, fluid: bool| {
+            let (mut ax, mut ay, mut rate) = (Pack::ZERO, Pack::ZERO, Pack::ZERO);
+            let mut hits = 0;
+            let me = &verlet.rec[i];
             for r in ranges {
                 for_each_chunk(r, |base, valid| {
-                    let Some((sx, sy)) = term.eval(i, base, valid, o) else {
+                    let Some((t, near)) = term.eval(i, base, valid, o) else {
                         return;
                     };
                     let mj = lane(&o.m, base);
-                    ax += mj * sx;
-                    ay += mj * sy;
+                    ax += mj * t.sx;
+                    ay += mj * t.sy;
+                    if continuity {
+                        hits += near.count_ones() as u64;
+                        let rho_i = Pack::splat(me[field::RHO]);
+                        rate += t.g
+                            * if fluid {
+                                let inv_rho_j = lane(&o.inv_rho, base);
+                                let hydrostatic = Pack::splat(hydrostatic.x) * t.dx
+                                    + Pack::splat(hydrostatic.y) * t.dy;
+                                mj * inv_rho_j
+                                    * (rho_i * t.v_dot_x
+                                        + Pack::splat(diffusion)
+                                            * (rho_i - recip(inv_rho_j) - hydrostatic))
+                            } else {
+                                // The wall particle's own volume m_b/ρ₀.
+                                mj * Pack::splat(inv_rho0)
+                                    * rho_i
+                                    * (Pack::splat(me[field::VX]) * t.dx
+                                        + Pack::splat(me[field::VY]) * t.dy)
+                            };
+                    }
                 });
             }
-            Vec2::new(total(ax), total(ay))
+            (Vec2::new(total(ax), total(ay)), total(rate), hits)
         };
         self.accel_x.clear();
         self.accel_x.resize(n, 0.0);
         self.accel_y.clear();
         self.accel_y.resize(n, 0.0);
+        let rate = &mut self.density_rate;
+        rate.clear();
+        // The periodic pass below walks it along with the accelerations.
+        if continuity || per.is_some() {
+            rate.resize(n, 0.0);
+        }
         let bands = &self.bands;
         let (ax_all, ay_all, accel) = (&mut self.accel_x, &mut self.accel_y, &mut self.accel);
-        self.counters.time(phase, || {
-            verlet.symmetric_pass(bands, [&mut ax_all[..], &mut ay_all[..]], &term);
+        let pairs = self.counters.time(phase, || {
+            let mut pairs = PairCount::default();
+            if continuity {
+                let term = ContinuityTerm {
+                    force: ForceTerm::new(k, &verlet.rec, p, alpha),
+                    diffusion,
+                    hydrostatic,
+                };
+                pairs.fluid = verlet.symmetric_pass(
+                    bands,
+                    [&mut ax_all[..], &mut ay_all[..], &mut rate[..]],
+                    &term,
+                );
+            } else {
+                verlet.symmetric_pass(bands, [&mut ax_all[..], &mut ay_all[..]], &term);
+            }
             // Walls: only the particles that can reach them (see `summation_density`).
             let (near, rec) = (&verlet.near_wall, &verlet.rec);
             walls.clear();
             walls.par_extend(near.par_iter().with_min_len(64).map(|&i| {
                 let i = i as usize;
                 bnd.ranges_near(Vec2::new(rec[i][field::X], rec[i][field::Y]))
-                    .map_or(Vec2::ZERO, |r| one_sided(i, r, &bnd.lanes))
+                    .map_or((Vec2::ZERO, 0.0, 0), |r| one_sided(i, r, &bnd.lanes, false))
             }));
-            for (&i, a) in near.iter().zip(walls.iter()) {
+            for (&i, &(a, d, hits)) in near.iter().zip(walls.iter()) {
                 ax_all[i as usize] += a.x;
                 ay_all[i as usize] += a.y;
+                if continuity {
+                    rate[i as usize] += d;
+                    pairs.wall += hits;
+                }
             }
             accel.clear();
             accel.par_extend(
@@ -1011,19 +1225,31 @@ impl SphSolver {
             );
             // Images across a periodic seam: one-sided, as walls, in their own pass.
             if let Some(per) = per {
-                accel
+                let seam: u64 = accel
                     .par_iter_mut()
+                    .zip(rate.par_iter_mut())
                     .enumerate()
                     .with_min_len(MIN_CHUNK)
-                    .for_each(|(i, a)| {
+                    .map(|(i, (a, d))| {
                         let xi = Vec2::new(verlet.rec[i][field::X], verlet.rec[i][field::Y]);
-                        if let Some(r) = per.ranges_near(xi) {
-                            *a += one_sided(i, r, &per.lanes);
-                        }
-                    });
+                        let Some(r) = per.ranges_near(xi) else {
+                            return 0;
+                        };
+                        let (ai, di, hits) = one_sided(i, r, &per.lanes, true);
+                        *a += ai;
+                        *d += di;
+                        hits
+                    })
+                    .sum();
+                // Each pair across the seam was seen from both of its particles.
+                pairs.fluid += seam / 2;
             }
+            pairs
         });
         self.verlet.wall_accel = walls;
+        if continuity {
+            self.count_pairs(pairs);
+        }
     }
 
     /// Steps 6–7: with `integrate` = Some(dt), v ← v + a·dt, x ← x + v·dt
@@ -1031,8 +1257,10 @@ impl SphSolver {
     /// of its own, which was 0.16 ms of a 10.5 ms two-thread step at 100k); then
     /// the seed's damped clamp-and-reflect, which also guarantees that
     /// no particle ever leaves the domain (periodic in x: x wraps into [0, width)
-    /// instead); then finiteness and runaway-density checks.
+    /// instead); then finiteness and runaway-density checks. With continuity
+    /// density, also ρ ← ρ + (Dρ/Dt)·dt.
     fn walls_and_checks(&mut self, phase: usize, integrate: Option<f32>) -> Result<(), SimError> {
+        let rate_dt = integrate.filter(|_| self.params.density_method == DensityMethod::Continuity);
         let lo = Vec2::splat(1e-4 * self.params.spacing);
         let hi = self.domain.max() - lo;
         // Periodic in x: integrate and wrap first (a separate pass keeps the loop
@@ -1063,25 +1291,30 @@ impl SphSolver {
         let damping = self.params.collision_damping;
         let rho0 = self.params.rest_density;
         let limit = self.params.max_density_ratio;
-        let (x, v, rho, acc) = (&mut self.x, &mut self.v, &self.density, &self.accel);
+        let (x, v, rho, acc) = (&mut self.x, &mut self.v, &mut self.density, &self.accel);
+        let rate = &self.density_rate;
         let (step, time) = (self.step, self.time);
         let (vmax, amax, bad) = self.counters.time(phase, || {
             x.par_iter_mut()
                 .zip(v.par_iter_mut())
+                .zip(rho.par_iter_mut())
                 .enumerate()
                 .with_min_len(MIN_CHUNK)
-                .map(|(i, (xi, vi))| {
+                .map(|(i, ((xi, vi), rho_i))| {
                     if let Some(dt) = integrate {
                         *vi += acc[i] * dt;
                         *xi += *vi * dt;
+                    }
+                    if let Some(dt) = rate_dt {
+                        *rho_i += rate[i] * dt;
                     }
                     let bad = if !(xi.is_finite()) {
                         Some((i, "position"))
                     } else if !vi.is_finite() {
                         Some((i, "velocity"))
-                    } else if !rho[i].is_finite() {
+                    } else if !rho_i.is_finite() {
                         Some((i, "density"))
-                    } else if rho[i] > limit * rho0 {
+                    } else if *rho_i > limit * rho0 || *rho_i <= 0.0 {
                         Some((i, "runaway"))
                     } else {
                         None
@@ -1141,6 +1374,8 @@ impl SphSolver {
         b.v.clone_from(&self.v);
         b.mass.clone_from(&self.mass);
         b.id.clone_from(&self.id);
+        b.density.clone_from(&self.density);
+        b.density_ready = self.density_ready;
         b.time = self.time;
         b.step = self.step;
     }
@@ -1151,6 +1386,8 @@ impl SphSolver {
             self.v.clone_from(&b.v);
             self.mass.clone_from(&b.mass);
             self.id.clone_from(&b.id);
+            self.density.clone_from(&b.density);
+            self.density_ready = b.density_ready;
             self.time = b.time;
             self.step = b.step;
             self.max_speed = self.v.iter().map(|v| v.length()).fold(0.0, f32::max);
@@ -1366,6 +1603,10 @@ impl Solver for SphSolver {
             || scene.domain != self.domain;
         if rebuild {
             return false;
+        }
+        // A switch to continuity density starts it again from the summation.
+        if p.density_method != self.params.density_method {
+            self.density_ready = false;
         }
         self.params = p.clone();
         self.gravity = Vec2::from(scene.gravity);

@@ -18,6 +18,22 @@ pub enum SphMethod {
     Dfsph,
 }
 
+/// How WCSPH gets each particle's density.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DensityMethod {
+    /// ρᵢ = Σⱼ mⱼWᵢⱼ every step, in a pass of its own (the seed's; Monaghan 1992,
+    /// eq. 2.5): exact mass–density consistency, but deficient at a free surface.
+    #[default]
+    Summation,
+    /// The continuity equation Dρᵢ/Dt = Σⱼ mⱼ vᵢⱼ·∇ᵢWᵢⱼ (Monaghan 1992, eq. 2.7),
+    /// integrated in time and summed in the force pass (one pair pass per step
+    /// instead of two), with δ-SPH density diffusion against its pressure noise
+    /// (Molteni & Colagrossi 2009, eq. 8; see `density_diffusion`). As in
+    /// DualSPHysics. WCSPH only.
+    Continuity,
+}
+
 /// What to do with negative Tait pressure (tension) where ρ < ρ₀.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -75,6 +91,12 @@ pub struct SphParams {
     pub artificial_viscosity: f32,
     /// Treatment of negative pressure. Default `clamp`.
     pub negative_pressure: NegativePressure,
+    /// WCSPH: how density is found, summed or integrated. Default `summation`.
+    pub density_method: DensityMethod,
+    /// WCSPH with `density_method = "continuity"`: δ of the δ-SPH density diffusion
+    /// 2δℓc Σⱼ (ρⱼ − ρᵢ)(xⱼᵢ·∇ᵢWᵢⱼ)/rᵢⱼ² Vⱼ (Molteni & Colagrossi 2009, eq. 8; ℓ = h/2),
+    /// 0 ..= 1; 0 turns it off. Default 0.1 (their value).
+    pub density_diffusion: f32,
     /// Wall model. Default `particles`.
     pub walls: WallMode,
     /// Fraction of the normal velocity kept when a particle bounces off a wall, 0 ..= 1.
@@ -149,6 +171,8 @@ impl Default for SphParams {
             viscosity: 1e-6,
             artificial_viscosity: 0.02,
             negative_pressure: NegativePressure::Clamp,
+            density_method: DensityMethod::Summation,
+            density_diffusion: 0.1,
             walls: WallMode::Particles,
             collision_damping: 0.5,
             cfl: 0.3,
@@ -172,7 +196,7 @@ impl SphParams {
     /// Schema of every numeric parameter.
     pub fn specs() -> &'static [ParamSpec<SphParams>] {
         use crate::param;
-        static S: [ParamSpec<SphParams>; 19] = [
+        static S: [ParamSpec<SphParams>; 20] = [
             param!(
                 SphParams,
                 spacing,
@@ -248,6 +272,15 @@ impl SphParams {
                 0.0,
                 2.0,
                 "Monaghan (1992) artificial viscosity; damps noise, 0.01–0.1 typical."
+            ),
+            param!(
+                SphParams,
+                density_diffusion,
+                "density diffusion δ",
+                "",
+                0.0,
+                1.0,
+                "WCSPH, continuity density: δ-SPH diffusion of density (Molteni & Colagrossi 2009) against pressure noise; 0.1 typical, 0 off."
             ),
             param!(
                 SphParams,
@@ -362,6 +395,12 @@ impl SphParams {
     pub fn validate(&self, prefix: &str) -> Result<(), SceneError> {
         validate_all(Self::specs(), prefix, self)?;
         if self.method != SphMethod::Wcsph {
+            if self.density_method != DensityMethod::Summation {
+                return Err(SceneError::invalid(
+                    join(prefix, "density_method"),
+                    "`continuity` is supported by method = \"wcsph\" only (DFSPH solves for its density); allowed with dfsph: `summation`",
+                ));
+            }
             if self.periodic_x {
                 return Err(SceneError::invalid(
                     join(prefix, "periodic_x"),

@@ -494,3 +494,130 @@ fn extrapolated_wall_velocity_puts_no_slip_on_the_wall() {
         "zero {zero} vs extrapolated {extrapolated}"
     );
 }
+
+const CONTINUITY: (&str, &str) = ("solver.density_method", "\"continuity\"");
+
+#[test]
+fn continuity_rate_is_minus_rho_times_divergence() {
+    // A block expanding as v = ε(x − c), without gravity or walls near: ∇·v = 2ε,
+    // so Dρ/Dt = −2ερ inside it. Both density methods start the step from the
+    // same summation at x*; continuity then adds dt·Dρ/Dt. The seed's sum of
+    // velocities instead of their differences would give +2·Σ (vᵢ)… ≠ −2ερ here.
+    let mut scene = Scene::builtin("hydrostatic").expect("built-in scene");
+    scene.gravity = [0.0, 0.0];
+    let b = &mut scene.blocks[0];
+    (b.x, b.y, b.width, b.height) = (0.3, 0.3, 0.4, 0.4);
+    scene.set_path("solver.fixed_dt", "1e-5").expect("valid");
+    scene.set_path("solver.spacing", "0.01").expect("valid");
+    let (eps, dt) = (0.5f32, 1e-5f32);
+    let run = |method: &str| {
+        let mut sc = scene.clone();
+        sc.set_path("solver.density_method", method).expect("valid");
+        // Continuity's start raises a summation below ρ₀ to ρ₀ under the
+        // clamp; the expanded block is below it.
+        sc.set_path("solver.negative_pressure", "\"allow\"")
+            .expect("valid");
+        let mut s = SphSolver::new(&sc).expect("builds");
+        let c = Vec2::new(0.5, 0.5);
+        for (x, v) in s.x.iter().zip(s.v.iter_mut()) {
+            *v = eps * (*x - c);
+        }
+        s.try_step(f64::INFINITY).expect("stable");
+        let h = s.params.support_radius();
+        // Interior: a full kernel neighbourhood of fluid.
+        let mut rho: Vec<(u32, f32)> =
+            s.id.iter()
+                .zip(s.x_pred.iter().zip(&s.density))
+                .filter(|(_, (x, _))| (**x - c).abs().max_element() < 0.2 - 1.5 * h)
+                .map(|(&id, (_, &r))| (id, r))
+                .collect();
+        rho.sort_by_key(|&(id, _)| id);
+        rho
+    };
+    let (sum, cont) = (run("\"summation\""), run("\"continuity\""));
+    assert!(sum.len() > 100, "{} interior particles", sum.len());
+    for ((ia, rs), (ib, rc)) in sum.iter().zip(&cont) {
+        assert_eq!(ia, ib);
+        let rate = (rc - rs) / dt;
+        let expected = -2.0 * eps * rs;
+        assert!(
+            (rate - expected).abs() < 0.03 * expected.abs(),
+            "particle {ia}: Dρ/Dt {rate} kg/m³/s, expected {expected}"
+        );
+    }
+}
+
+#[test]
+fn continuity_hydrostatic_tank_matches_rho_g_depth() {
+    hydrostatic_tank(&[CONTINUITY], 0, 0.0);
+}
+
+#[test]
+fn continuity_dam_break_front_matches_martin_moyce() {
+    // The tolerance of `flot validate`'s quick summation run (see its note).
+    dam_break_front(&[CONTINUITY], 0.15);
+}
+
+#[test]
+fn continuity_is_identical_across_runs_and_thread_counts_and_conserves_mass() {
+    let run = || {
+        let mut s = sim("dam-break", &[CONTINUITY, ("solver.spacing", "0.04")]);
+        s.advance_to(0.2).expect("stable");
+        let p = s.particles().expect("particles");
+        let m: f64 = p.mass.iter().map(|&m| m as f64).sum();
+        (
+            p.position.to_vec(),
+            p.velocity.to_vec(),
+            p.density.to_vec(),
+            m,
+        )
+    };
+    let a = run();
+    assert!(a == run(), "two runs of the same scene differ");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
+    assert!(a == pool.install(run), "1-thread run differs");
+    let m0: f64 = sim("dam-break", &[("solver.spacing", "0.04")])
+        .particles()
+        .expect("particles")
+        .mass
+        .iter()
+        .map(|&m| m as f64)
+        .sum();
+    assert_eq!(a.3, m0, "mass conserved");
+}
+
+#[test]
+fn continuity_rollback_restores_the_integrated_density() {
+    let mut s = sim(
+        "dam-break",
+        &[
+            CONTINUITY,
+            ("solver.cfl", "1.0"),
+            ("solver.spacing", "0.05"),
+            ("solver.recover", "true"),
+            ("solver.max_density_ratio", "1.05"),
+        ],
+    );
+    s.advance_to(0.3).expect("recovery keeps the run going");
+    assert!(s.diagnostics().max_density_error < 0.05 + 1e-6);
+}
+
+#[test]
+fn continuity_density_is_validated() {
+    let mut s = Scene::builtin("dam-break").expect("built-in");
+    s.set_path("solver.method", "\"dfsph\"").expect("valid");
+    let err = s
+        .set_path("solver.density_method", "\"continuity\"")
+        .expect_err("DFSPH has its own density");
+    assert!(err.to_string().contains("solver.density_method"), "{err}");
+    let err = s
+        .set_path("solver.density_diffusion", "-0.1")
+        .expect_err("negative diffusion");
+    assert!(
+        err.to_string().contains("solver.density_diffusion"),
+        "{err}"
+    );
+}

@@ -32,8 +32,8 @@ use crate::neighbours::{Band, CellGrid};
 use glam::Vec2;
 use rayon::prelude::*;
 
-/// A particle's fields, gathered together: x, y, vx, vy, 1/ρ, p/ρ², m, and a
-/// pad to 32 bytes (one cache line holds two records).
+/// A particle's fields, gathered together: x, y, vx, vy, 1/ρ, p/ρ², m and ρ
+/// (32 bytes: one cache line holds two records).
 pub(super) type Record = [f32; 8];
 
 /// Index of each field in a [`Record`].
@@ -45,6 +45,9 @@ pub(super) mod field {
     pub const INV_RHO: usize = 4;
     pub const P_OVER_RHO2: usize = 5;
     pub const M: usize = 6;
+    /// Read by the δ-SPH diffusion of continuity density only; it fills what
+    /// would be the record's pad, so gathering it costs nothing.
+    pub const RHO: usize = 7;
 }
 
 /// The forward lists of the particles of one band.
@@ -78,8 +81,9 @@ pub(super) struct VerletList {
     pub near_wall: Vec<u32>,
     /// Scratch: each `near_wall` particle's wall density sum and pair count.
     pub wall_density: Vec<(f32, u64)>,
-    /// Scratch: each `near_wall` particle's wall acceleration.
-    pub wall_accel: Vec<Vec2>,
+    /// Scratch: each `near_wall` particle's wall acceleration, density rate
+    /// and pair count.
+    pub wall_accel: Vec<(Vec2, f32, u64)>,
 }
 
 /// A symmetric pair term over list neighbours, for lanes of either width.

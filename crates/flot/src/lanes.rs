@@ -291,17 +291,17 @@ pub fn for_each_chunk(range: Range<usize>, mut f: impl FnMut(usize, Pack)) {
 /// bands run in parallel, then odd ones: same-parity write ranges are disjoint.
 /// The order of additions into any entry is fixed by the bands alone, so the
 /// result does not depend on the number of threads.
-pub fn for_each_band<const N: usize>(
+pub fn for_each_band<T: Send, const N: usize>(
     bands: &[Band],
-    mut acc: [&mut [f32]; N],
-    f: impl Fn(usize, &Band, [&mut [f32]; N]) + Sync,
+    mut acc: [&mut [T]; N],
+    f: impl Fn(usize, &Band, [&mut [T]; N]) + Sync,
 ) {
     for parity in 0..2 {
         let mine: Vec<(usize, &Band)> = bands.iter().enumerate().skip(parity).step_by(2).collect();
         let mut splits = acc
             .each_mut()
             .map(|a| split_ranges(a, mine.iter().map(|(_, b)| b.write.clone())).into_iter());
-        let views: Vec<[&mut [f32]; N]> = mine
+        let views: Vec<[&mut [T]; N]> = mine
             .iter()
             .map(|_| {
                 splits
@@ -316,7 +316,7 @@ pub fn for_each_band<const N: usize>(
 }
 
 /// Disjoint mutable views of `data` over increasing, non-overlapping ranges.
-fn split_ranges(data: &mut [f32], ranges: impl Iterator<Item = Range<usize>>) -> Vec<&mut [f32]> {
+fn split_ranges<T>(data: &mut [T], ranges: impl Iterator<Item = Range<usize>>) -> Vec<&mut [T]> {
     let mut out = Vec::new();
     let (mut rest, mut offset) = (data, 0);
     for r in ranges {

@@ -160,8 +160,8 @@ pub struct SphSolver {
     lanes: Lanes,
     x_pred: Vec<Vec2>,
     accel: Vec<Vec2>,
-    accel_x: Vec<f32>,
-    accel_y: Vec<f32>,
+    /// The force pass's sums, interleaved: ax, ay, Dρ/Dt (continuity), pad.
+    accel_sums: Vec<[f32; 4]>,
     scratch_a: Vec<f32>,
     scratch_b: Vec<f32>,
     order: Vec<u32>,
@@ -729,8 +729,7 @@ impl SphSolver {
             lanes: Lanes::default(),
             x_pred: Vec::with_capacity(n),
             accel: vec![Vec2::ZERO; n],
-            accel_x: Vec::new(),
-            accel_y: Vec::new(),
+            accel_sums: Vec::new(),
             scratch_a: Vec::new(),
             scratch_b: Vec::new(),
             order: Vec::with_capacity(n),
@@ -1171,10 +1170,8 @@ impl SphSolver {
             }
             (Vec2::new(total(ax), total(ay)), total(rate), hits)
         };
-        self.accel_x.clear();
-        self.accel_x.resize(n, 0.0);
-        self.accel_y.clear();
-        self.accel_y.resize(n, 0.0);
+        self.accel_sums.clear();
+        self.accel_sums.resize(n, [0.0; 4]);
         let rate = &mut self.density_rate;
         rate.clear();
         // The periodic pass below walks it along with the accelerations.
@@ -1182,7 +1179,7 @@ impl SphSolver {
             rate.resize(n, 0.0);
         }
         let bands = &self.bands;
-        let (ax_all, ay_all, accel) = (&mut self.accel_x, &mut self.accel_y, &mut self.accel);
+        let (sums, accel) = (&mut self.accel_sums, &mut self.accel);
         let pairs = self.counters.time(phase, || {
             let mut pairs = PairCount::default();
             if continuity {
@@ -1191,13 +1188,9 @@ impl SphSolver {
                     diffusion,
                     hydrostatic,
                 };
-                pairs.fluid = verlet.symmetric_pass(
-                    bands,
-                    [&mut ax_all[..], &mut ay_all[..], &mut rate[..]],
-                    &term,
-                );
+                pairs.fluid = verlet.symmetric_pass_packed(bands, sums, &term);
             } else {
-                verlet.symmetric_pass(bands, [&mut ax_all[..], &mut ay_all[..]], &term);
+                verlet.symmetric_pass_packed(bands, sums, &term);
             }
             // Walls: only the particles that can reach them (see `summation_density`).
             let (near, rec) = (&verlet.near_wall, &verlet.rec);
@@ -1208,21 +1201,26 @@ impl SphSolver {
                     .map_or((Vec2::ZERO, 0.0, 0), |r| one_sided(i, r, &bnd.lanes, false))
             }));
             for (&i, &(a, d, hits)) in near.iter().zip(walls.iter()) {
-                ax_all[i as usize] += a.x;
-                ay_all[i as usize] += a.y;
+                let e = &mut sums[i as usize];
+                e[0] += a.x;
+                e[1] += a.y;
                 if continuity {
-                    rate[i as usize] += d;
+                    e[2] += d;
                     pairs.wall += hits;
                 }
             }
             accel.clear();
             accel.par_extend(
-                ax_all
-                    .par_iter()
-                    .zip(ay_all.par_iter())
+                sums.par_iter()
                     .with_min_len(MIN_CHUNK)
-                    .map(|(&ax, &ay)| Vec2::new(ax, ay)),
+                    .map(|e| Vec2::new(e[0], e[1])),
             );
+            if continuity {
+                rate.par_iter_mut()
+                    .zip(sums.par_iter())
+                    .with_min_len(MIN_CHUNK)
+                    .for_each(|(r, e)| *r = e[2]);
+            }
             // Images across a periodic seam: one-sided, as walls, in their own pass.
             if let Some(per) = per {
                 let seam: u64 = accel

@@ -231,6 +231,55 @@ impl VerletList {
     }
 }
 
+impl VerletList {
+    /// [`VerletList::symmetric_pass`] for up to four results, added into one
+    /// interleaved entry per particle, `out[i][k]`: a neighbour's results are
+    /// then one 16-byte load, add and store after a 4 × 4 transpose of the
+    /// lanes, instead of a scalar one per result and lane. The additions into
+    /// each entry come in the same order, so the sums are those of
+    /// `symmetric_pass`. Returns the number of pairs counted.
+    pub fn symmetric_pass_packed<const N: usize>(
+        &self,
+        bands: &[Band],
+        out: &mut [[f32; 4]],
+        term: &impl ListTerm<N>,
+    ) -> u64 {
+        const { assert!(N <= 4, "four results per entry") };
+        let pairs = std::sync::atomic::AtomicU64::new(0);
+        for_each_band(bands, [out], |b, band, [view]| {
+            let list = &self.bands[b];
+            let off = band.write.start;
+            let mut count = 0u64;
+            for (k, i) in band.own.clone().enumerate() {
+                let js = &list.j[list.start[k] as usize..list.start[k + 1] as usize];
+                let len = list.len[k] as usize;
+                let me = self.rec[i];
+                let mut acc = [Half::ZERO; N];
+                for (c, j4) in js.chunks_exact(4).enumerate() {
+                    let valid = Half::index().lt(Half::splat((len - 4 * c) as f32));
+                    let (to_i, to_j, ok) = term.eval(&me, &self.rec, j4, valid);
+                    for (a, t) in acc.iter_mut().zip(to_i) {
+                        *a += t;
+                    }
+                    let mut cols = [Half::ZERO; 4];
+                    cols[..N].copy_from_slice(&to_j);
+                    for (l, add) in Half::transpose(cols).into_iter().enumerate() {
+                        let e = &mut view[j4[l] as usize - off];
+                        *e = (Half::from(*e) + add).to_array();
+                    }
+                    count += pairs_in(ok.bitmask());
+                }
+                let e = &mut view[i - off];
+                for f in 0..N {
+                    e[f] += acc[f].sum();
+                }
+            }
+            pairs.fetch_add(count, std::sync::atomic::Ordering::Relaxed);
+        });
+        pairs.into_inner()
+    }
+}
+
 /// What a list pass's chunks share: the term, the records, the particle's
 /// record and the offset of its band's write views.
 struct ListPass<'a, T> {

@@ -1292,7 +1292,7 @@ impl SphSolver {
         let (x, v, rho, acc) = (&mut self.x, &mut self.v, &mut self.density, &self.accel);
         let rate = &self.density_rate;
         let (step, time) = (self.step, self.time);
-        let (vmax, amax, bad) = self.counters.time(phase, || {
+        let (vmax, amax, first_bad) = self.counters.time(phase, || {
             x.par_iter_mut()
                 .zip(v.par_iter_mut())
                 .zip(rho.par_iter_mut())
@@ -1306,17 +1306,8 @@ impl SphSolver {
                     if let Some(dt) = rate_dt {
                         *rho_i += rate[i] * dt;
                     }
-                    let bad = if !(xi.is_finite()) {
-                        Some((i, "position"))
-                    } else if !vi.is_finite() {
-                        Some((i, "velocity"))
-                    } else if !rho_i.is_finite() {
-                        Some((i, "density"))
-                    } else if *rho_i > limit * rho0 || *rho_i <= 0.0 {
-                        Some((i, "runaway"))
-                    } else {
-                        None
-                    };
+                    let ok =
+                        xi.is_finite() & vi.is_finite() & (*rho_i > 0.0) & (*rho_i <= limit * rho0);
                     for d in 0..2 {
                         if xi[d] < lo[d] {
                             xi[d] = lo[d];
@@ -1331,19 +1322,34 @@ impl SphSolver {
                         }
                     }
                     // Squared: one root for the maximum, not two per particle.
+                    let bad = if ok { u32::MAX } else { i as u32 };
                     (vi.length_squared(), acc[i].length_squared(), bad)
                 })
                 .reduce(
-                    || (0.0f32, 0.0f32, None),
-                    |a, b| {
-                        // Keep the lowest offending index: deterministic whatever the split.
-                        let bad = match (a.2, b.2) {
-                            (Some(p), Some(q)) => Some(if p.0 <= q.0 { p } else { q }),
-                            (p, q) => p.or(q),
-                        };
-                        (a.0.max(b.0), a.1.max(b.1), bad)
-                    },
+                    || (0.0f32, 0.0f32, u32::MAX),
+                    // The lowest offending index: deterministic whatever the split.
+                    |a, b| (a.0.max(b.0), a.1.max(b.1), a.2.min(b.2)),
                 )
+        });
+        // What is wrong, found only when something is: the reduction carries
+        // an index, not a named field (this phase 0.106 → 0.096 of the force
+        // pass's time at 100k, alternated runs). The clamp above leaves NaN as
+        // it is, but makes an infinite position finite: that is the fallback.
+        let bad = (first_bad != u32::MAX).then(|| {
+            let i = first_bad as usize;
+            let rho = self.density[i];
+            let field = if !self.x[i].is_finite() {
+                "position"
+            } else if !self.v[i].is_finite() {
+                "velocity"
+            } else if !rho.is_finite() {
+                "density"
+            } else if rho > limit * rho0 || rho <= 0.0 {
+                "runaway"
+            } else {
+                "position"
+            };
+            (i, field)
         });
         self.max_speed = vmax.sqrt();
         self.max_accel = amax.sqrt().max(self.gravity.length());

@@ -621,3 +621,63 @@ fn continuity_density_is_validated() {
         "{err}"
     );
 }
+
+#[test]
+fn density_diffusion_damps_grid_scale_density_noise() {
+    // A block at rest without gravity whose integrated density is given a
+    // ±1% checkerboard: the noise δ-SPH is for. After 100 steps, the interior's
+    // RMS departure from its mean must fall as δ grows (a wrong sign in the
+    // diffusion would grow it instead).
+    let noise = |delta: &str| {
+        let mut scene = Scene::builtin("hydrostatic").expect("built-in scene");
+        scene.gravity = [0.0, 0.0];
+        let b = &mut scene.blocks[0];
+        (b.x, b.y, b.width, b.height) = (0.3, 0.3, 0.4, 0.4);
+        for (p, v) in [
+            ("solver.spacing", "0.01"),
+            ("solver.fixed_dt", "2e-5"),
+            ("solver.density_diffusion", delta),
+            CONTINUITY,
+        ] {
+            scene.set_path(p, v).expect("valid");
+        }
+        let mut s = SphSolver::new(&scene).expect("builds");
+        s.try_step(f64::INFINITY).expect("stable");
+        let dx = s.params.spacing;
+        for (x, rho) in s.x.iter().zip(s.density.iter_mut()) {
+            let parity = ((x.x / dx).round() + (x.y / dx).round()) as i64 % 2;
+            *rho *= if parity == 0 { 1.01 } else { 0.99 };
+        }
+        let start = interior_rms(&s);
+        for _ in 0..100 {
+            s.try_step(f64::INFINITY).expect("stable");
+        }
+        (start, interior_rms(&s))
+    };
+    let (start, none) = noise("0");
+    let (_, some) = noise("0.1");
+    let (_, strong) = noise("0.5");
+    eprintln!(
+        "density noise: start {start:.2e}, after 100 steps δ = 0: {none:.2e}, 0.1: {some:.2e}, 0.5: {strong:.2e}"
+    );
+    assert!(start > 5e-3, "the checkerboard is there: {start}");
+    assert!(some < 0.8 * none, "δ = 0.1: {some} against δ = 0: {none}");
+    assert!(
+        strong < 0.5 * none,
+        "δ = 0.5: {strong} against δ = 0: {none}"
+    );
+}
+
+/// RMS of ρ/ρ̄ − 1 over the particles farther than 1.5h from the block's edges.
+fn interior_rms(s: &SphSolver) -> f64 {
+    let h = s.params.support_radius();
+    let c = Vec2::new(0.5, 0.5);
+    let rho: Vec<f64> =
+        s.x.iter()
+            .zip(&s.density)
+            .filter(|(x, _)| (**x - c).abs().max_element() < 0.2 - 1.5 * h)
+            .map(|(_, &r)| f64::from(r))
+            .collect();
+    let mean = rho.iter().sum::<f64>() / rho.len() as f64;
+    (rho.iter().map(|r| (r / mean - 1.0).powi(2)).sum::<f64>() / rho.len() as f64).sqrt()
+}

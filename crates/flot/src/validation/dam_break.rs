@@ -224,6 +224,24 @@ const fn plan<T>(resolution: T, front: f64, note: &'static str) -> Plan<T> {
 
 /// SPH: Δx = 0.04 m quick; 0.04, 0.02, 0.01 m full.
 pub(super) fn sph(fidelity: Fidelity) -> Result<CaseReport, ValidationError> {
+    sph_with(fidelity, "dam-break-sph", &[])
+}
+
+/// WCSPH with continuity density, at the same resolutions and tolerances.
+pub(super) fn sph_continuity(fidelity: Fidelity) -> Result<CaseReport, ValidationError> {
+    sph_with(
+        fidelity,
+        "dam-break-sph-continuity",
+        &[("solver.density_method", "\"continuity\"".into())],
+    )
+}
+
+/// The SPH case `name` with the overrides `sets`.
+fn sph_with(
+    fidelity: Fidelity,
+    name: &str,
+    sets: &[(&str, String)],
+) -> Result<CaseReport, ValidationError> {
     let plans: &[Plan<f32>] = match fidelity {
         Fidelity::Quick => &[plan(0.04, 0.15, QUICK_FRONT_NOTE)],
         Fidelity::Full => &[
@@ -235,10 +253,12 @@ pub(super) fn sph(fidelity: Fidelity) -> Result<CaseReport, ValidationError> {
     let mut runs = Vec::new();
     for p in plans {
         let dx = p.resolution;
-        let s = scene("dam-break", &[("solver.spacing", format!("{dx}"))])?;
+        let mut all = vec![("solver.spacing", format!("{dx}"))];
+        all.extend_from_slice(sets);
+        let s = scene("dam-break", &all)?;
         runs.push((measure(Simulation::new(s)?, format!("Δx = {dx} m"))?, p));
     }
-    Ok(report("dam-break-sph", &runs))
+    Ok(report(name, &runs))
 }
 
 /// FLIP: 60 cells across the 5 m tank quick; 60, 100, 160 full.

@@ -189,6 +189,13 @@ pub fn cases() -> &'static [Case] {
             run: dam_break::sph,
         },
         Case {
+            name: "dam-break-sph-continuity",
+            solver: "SPH (WCSPH, continuity density)",
+            scene: "dam-break",
+            description: "Martin & Moyce (1952) n² = 2: surge front Z(T) and residual height H(τ)",
+            run: dam_break::sph_continuity,
+        },
+        Case {
             name: "dam-break-flip",
             solver: "FLIP",
             scene: "dam-break-flip",

@@ -77,7 +77,7 @@ pub enum SimError {
     /// Density left (0, limit·ρ₀]: grew beyond the allowed ratio to the rest
     /// density, or (integrated by the continuity equation) fell to zero.
     #[error(
-        "unstable at step {step} (t = {time:.6} s): density of particle {index} is {ratio:.3}× the rest density (allowed: 0 < ρ/ρ₀ ≤ {limit}); lower dt/cfl or raise stiffness"
+        "unstable at step {step} (t = {time:.6} s): density of particle {index} is {ratio:.3}× the rest density (allowed: 0 < ρ/ρ₀ ≤ {limit}); {remedy}"
     )]
     RunawayDensity {
         /// Step number.
@@ -90,6 +90,8 @@ pub enum SimError {
         ratio: f64,
         /// The configured limit (`solver.max_density_ratio`).
         limit: f64,
+        /// What to change.
+        remedy: &'static str,
     },
     /// Recovery (rollback and halving dt) was tried and did not help.
     #[error("recovery failed after {attempts} rollbacks: {last}")]

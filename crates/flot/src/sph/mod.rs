@@ -1361,6 +1361,12 @@ impl SphSolver {
                 index: i,
                 ratio: (self.density[i] / rho0) as f64,
                 limit: limit as f64,
+                remedy: match self.params.density_method {
+                    DensityMethod::Summation => "lower dt/cfl or raise stiffness",
+                    DensityMethod::Continuity => {
+                        "lower dt/cfl or raise stiffness; or set solver.density_method = \"summation\": the integrated density drifts in flows near or beyond the sound speed"
+                    }
+                },
             }),
             Some((i, field)) => Err(SimError::NonFinite {
                 step,

@@ -681,3 +681,15 @@ fn interior_rms(s: &SphSolver) -> f64 {
     let mean = rho.iter().sum::<f64>() / rho.len() as f64;
     (rho.iter().map(|r| (r / mean - 1.0).powi(2)).sum::<f64>() / rho.len() as f64).sqrt()
 }
+
+#[test]
+fn continuity_runaway_points_to_summation() {
+    // The seed's random scene flies apart faster than sound: the integrated
+    // density drifts up until the check stops it, and says what to change.
+    let mut s = sim("random", &[CONTINUITY]);
+    let err = (0..2000)
+        .find_map(|_| s.step().err())
+        .expect("runaway detected");
+    let msg = err.to_string();
+    assert!(msg.contains("solver.density_method"), "{msg}");
+}

@@ -2,6 +2,8 @@
 
 use crate::cli::{apply_sets, with_threads};
 use anyhow::{Context, Result, bail};
+use flot::scene::SolverConfig;
+use flot::sph::{DensityMethod, SphMethod};
 use flot::{Scene, Simulation};
 use serde::Serialize;
 use web_time::Instant;
@@ -60,6 +62,8 @@ pub enum BenchSolver {
 #[derive(Debug, Serialize)]
 struct Report {
     solver: String,
+    /// The SPH method and density (empty for other solvers).
+    method: String,
     scene: String,
     threads: usize,
     particles: usize,
@@ -228,6 +232,7 @@ fn measure(args: &BenchArgs, scene: Scene) -> Result<Report> {
     let steps = args.steps as f64;
     Ok(Report {
         solver: sim.solver().kind().to_string(),
+        method: sph_method(&sim.scene().solver),
         scene: sim.scene().name.clone(),
         threads: rayon::current_num_threads(),
         particles: d.particles,
@@ -257,12 +262,27 @@ fn measure(args: &BenchArgs, scene: Scene) -> Result<Report> {
     })
 }
 
+/// "WCSPH, summation density", "DFSPH", or empty for solvers without a choice.
+fn sph_method(solver: &SolverConfig) -> String {
+    let SolverConfig::Sph(p) = solver else {
+        return String::new();
+    };
+    match (p.method, p.density_method) {
+        (SphMethod::Dfsph, _) => "DFSPH".into(),
+        (SphMethod::Wcsph, DensityMethod::Summation) => "WCSPH, summation density".into(),
+        (SphMethod::Wcsph, DensityMethod::Continuity) => "WCSPH, continuity density".into(),
+    }
+}
+
 /// Prints `report` as a table, or as JSON with `--json`.
 fn print_report(args: &BenchArgs, report: &Report) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!("solver          {} ({})", report.solver, report.scene);
+        if !report.method.is_empty() {
+            println!("method          {}", report.method);
+        }
         println!("threads         {}", report.threads);
         println!("particles       {}", report.particles);
         println!(

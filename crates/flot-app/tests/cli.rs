@@ -287,23 +287,32 @@ fn bench_repeat_reports_every_run_and_the_median() {
 #[test]
 #[cfg(target_os = "linux")]
 fn bench_sph_memory_does_not_grow() {
-    let o = flot(&[
-        "bench",
-        "sph",
-        "--particles",
-        "2000",
-        "--warmup",
-        "50",
-        "--steps",
-        "500",
-        "--threads",
-        "1",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
-    let growth = v["rss_growth_kib"].as_f64().expect("measured on Linux");
-    assert!(growth < 1024.0, "resident memory grew by {growth} KiB");
+    for density in ["summation", "continuity"] {
+        let set = format!("solver.density_method={density}");
+        let o = flot(&[
+            "bench",
+            "sph",
+            "--particles",
+            "2000",
+            "--warmup",
+            "50",
+            "--steps",
+            "500",
+            "--threads",
+            "1",
+            "--set",
+            &set,
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        assert_eq!(v["method"], format!("WCSPH, {density} density"));
+        let growth = v["rss_growth_kib"].as_f64().expect("measured on Linux");
+        assert!(
+            growth < 1024.0,
+            "{density}: resident memory grew by {growth} KiB"
+        );
+    }
 }
 
 #[test]

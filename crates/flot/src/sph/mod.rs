@@ -6,7 +6,9 @@
 //! 3. neighbours of x*: a list with a skin over a cell grid (counting sort,
 //!    storage reordered by cell), both rebuilt only when a particle has moved
 //!    half the skin (see `verlet`);
-//! 4. density (self included) and Tait pressure at x*;
+//! 4. density (self included) and Tait pressure at x*; with continuity
+//!    density ([`DensityMethod::Continuity`]) the density is integrated
+//!    instead, its rate summed in step 5's pass;
 //! 5. pressure and viscous accelerations at x*;
 //! 6. velocity update; 7. position update and wall collisions.
 //!
@@ -577,11 +579,11 @@ impl<K: Kernel> ListTerm<2> for ForceTerm<'_, K> {
 }
 
 /// The force term with the continuity equation's density rate summed along:
-/// Dρᵢ/Dt = ρᵢ Σⱼ Vⱼ vᵢⱼ·∇ᵢWᵢⱼ with Vⱼ = mⱼ/ρⱼ (Colagrossi & Landrini 2003,
-/// eq. 2.6; the same for j, both signs flipping), plus the δ-SPH diffusion
-/// 2δℓc Σⱼ (ρⱼ − ρᵢ)(xⱼᵢ·∇ᵢWᵢⱼ)/r² Vⱼ (Molteni & Colagrossi 2009, eq. 8),
+/// Dρᵢ/Dt = ρᵢ Σⱼ Vⱼ vᵢⱼ·∇ᵢWᵢⱼ with Vⱼ = mⱼ/ρⱼ (Colagrossi & Landrini 2003;
+/// the same for j, both signs flipping), plus the δ-SPH diffusion
+/// 2δℓc Σⱼ (ρⱼ − ρᵢ)(xⱼᵢ·∇ᵢWᵢⱼ)/r² Vⱼ (Molteni & Colagrossi 2009),
 /// which with ∇ᵢWᵢⱼ = g·xᵢⱼ is 2δℓc Σⱼ g(ρᵢ − ρⱼ)Vⱼ, antisymmetric but for the
-/// volumes. The form ρᵢ Σⱼ Vⱼ… rather than Σⱼ mⱼ… (Monaghan 1992, eq. 2.7): its
+/// volumes. The form ρᵢ Σⱼ Vⱼ… rather than Σⱼ mⱼ… (Monaghan 1992): its
 /// rate is proportional to ρᵢ, as −ρ∇·v is, so a free-surface particle in an
 /// expanding splash tends to zero density instead of crossing it (the mⱼ form
 /// drove a tank at rest to a negative density at t = 0.46 s).
@@ -594,8 +596,8 @@ impl<K: Kernel> ListTerm<2> for ForceTerm<'_, K> {
 /// acoustics R(a) = −ρ∇·a = c²∇²ρ: a density diffusion of coefficient c²Δt,
 /// added to δ-SPH's δℓc in the same Laplacian (Brookshaw 1985:
 /// ∇²f ≈ 2Σⱼ Vⱼ(fᵢ − fⱼ)g). Both act on ρ − ρᴴ, the departure from the
-/// hydrostatic density ρᴴ (linearised, ρᴴᵢ − ρᴴⱼ = ρ₀ G·xᵢⱼ/c², Fourtakis et
-/// al. 2019, eq. 7), whose Laplacian is not zero at a free surface or wall
+/// hydrostatic density ρᴴ (linearised, ρᴴᵢ − ρᴴⱼ = ρ₀ G·xᵢⱼ/c², as Fourtakis et
+/// al. 2019 correct δ-SPH), whose Laplacian is not zero at a free surface or wall
 /// where the kernel is cut; as R(a) is zero in a tank at rest, so is this.
 struct ContinuityTerm<'a, K> {
     force: ForceTerm<'a, K>,

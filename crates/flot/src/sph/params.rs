@@ -22,15 +22,17 @@ pub enum SphMethod {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum DensityMethod {
-    /// ρᵢ = Σⱼ mⱼWᵢⱼ every step, in a pass of its own (the seed's; Monaghan 1992,
-    /// eq. 2.5): exact mass–density consistency, but deficient at a free surface.
+    /// ρᵢ = Σⱼ mⱼWᵢⱼ every step, in a pass of its own (the seed's; Monaghan
+    /// 1992): exact mass–density consistency, but deficient at a free surface.
     #[default]
     Summation,
-    /// The continuity equation Dρᵢ/Dt = Σⱼ mⱼ vᵢⱼ·∇ᵢWᵢⱼ (Monaghan 1992, eq. 2.7),
-    /// integrated in time and summed in the force pass (one pair pass per step
-    /// instead of two), with δ-SPH density diffusion against its pressure noise
-    /// (Molteni & Colagrossi 2009, eq. 8; see `density_diffusion`). As in
-    /// DualSPHysics. WCSPH only.
+    /// The continuity equation Dρᵢ/Dt = ρᵢ Σⱼ Vⱼ vᵢⱼ·∇ᵢWᵢⱼ (Colagrossi &
+    /// Landrini 2003), integrated in time and summed in the force pass (one
+    /// pair pass per step instead of two), with δ-SPH density diffusion
+    /// against its pressure noise (Molteni & Colagrossi 2009; see
+    /// `density_diffusion`), as DualSPHysics does. WCSPH only. Drifts in flows
+    /// near or beyond the sound speed (the seed's random scene), where the run
+    /// stops with a runaway-density error.
     Continuity,
 }
 
@@ -94,7 +96,7 @@ pub struct SphParams {
     /// WCSPH: how density is found, summed or integrated. Default `summation`.
     pub density_method: DensityMethod,
     /// WCSPH with `density_method = "continuity"`: δ of the δ-SPH density diffusion
-    /// 2δℓc Σⱼ (ρⱼ − ρᵢ)(xⱼᵢ·∇ᵢWᵢⱼ)/rᵢⱼ² Vⱼ (Molteni & Colagrossi 2009, eq. 8; ℓ = h/2),
+    /// 2δℓc Σⱼ (ρⱼ − ρᵢ)(xⱼᵢ·∇ᵢWᵢⱼ)/rᵢⱼ² Vⱼ (Molteni & Colagrossi 2009; ℓ = h/2),
     /// 0 ..= 1; 0 turns it off. Default 0.1 (their value).
     pub density_diffusion: f32,
     /// Wall model. Default `particles`.

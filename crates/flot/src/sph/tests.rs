@@ -331,17 +331,21 @@ fn runaway_is_reported_with_step_and_particle() {
 
 #[test]
 fn recovery_rolls_back_and_halves_dt() {
-    let mut s = sim(
-        "dam-break",
-        &[
-            ("solver.cfl", "1.0"),
-            ("solver.spacing", "0.05"),
-            ("solver.recover", "true"),
-            ("solver.max_density_ratio", "1.05"),
-        ],
-    );
-    s.advance_to(0.3).expect("recovery keeps the run going");
-    assert!(s.diagnostics().max_density_error < 0.05 + 1e-6);
+    // With continuity density the rollback restores the integrated density too.
+    for density in ["\"summation\"", "\"continuity\""] {
+        let mut s = sim(
+            "dam-break",
+            &[
+                ("solver.density_method", density),
+                ("solver.cfl", "1.0"),
+                ("solver.spacing", "0.05"),
+                ("solver.recover", "true"),
+                ("solver.max_density_ratio", "1.05"),
+            ],
+        );
+        s.advance_to(0.3).expect("recovery keeps the run going");
+        assert!(s.diagnostics().max_density_error < 0.05 + 1e-6, "{density}");
+    }
 }
 
 #[test]
@@ -587,22 +591,6 @@ fn continuity_is_identical_across_runs_and_thread_counts_and_conserves_mass() {
         .map(|&m| m as f64)
         .sum();
     assert_eq!(a.3, m0, "mass conserved");
-}
-
-#[test]
-fn continuity_rollback_restores_the_integrated_density() {
-    let mut s = sim(
-        "dam-break",
-        &[
-            CONTINUITY,
-            ("solver.cfl", "1.0"),
-            ("solver.spacing", "0.05"),
-            ("solver.recover", "true"),
-            ("solver.max_density_ratio", "1.05"),
-        ],
-    );
-    s.advance_to(0.3).expect("recovery keeps the run going");
-    assert!(s.diagnostics().max_density_error < 0.05 + 1e-6);
 }
 
 #[test]

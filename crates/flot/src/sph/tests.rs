@@ -12,6 +12,11 @@ fn sim(name: &str, sets: &[(&str, &str)]) -> Simulation {
     Simulation::new(s).expect("scene builds")
 }
 
+/// Σ mᵢ in f64.
+fn total_mass(p: &crate::sim::ParticleView) -> f64 {
+    p.mass.iter().map(|&m| f64::from(m)).sum()
+}
+
 #[test]
 fn uniform_flow_feels_no_viscosity() {
     // A uniformly moving block without gravity and walls far away: the seed's
@@ -151,13 +156,7 @@ fn violent_scene_stays_in_domain_finite_and_conserves_mass() {
     // explode outwards. Nothing may escape, vanish or become non-finite.
     let mut s = sim("random", &[("solver.pressure_coefficient", "5e6")]);
     let n0 = s.diagnostics().particles;
-    let m0: f64 = s
-        .particles()
-        .expect("particles")
-        .mass
-        .iter()
-        .map(|&m| m as f64)
-        .sum();
+    let m0 = total_mass(&s.particles().expect("particles"));
     let dom = s.scene().domain;
     for k in 1..=20 {
         s.advance_to(0.05 * k as f64).expect("stays stable");
@@ -173,8 +172,7 @@ fn violent_scene_stays_in_domain_finite_and_conserves_mass() {
                 "particle {i} left: {x}"
             );
         }
-        let m: f64 = p.mass.iter().map(|&m| m as f64).sum();
-        assert_eq!(m, m0, "mass conserved");
+        assert_eq!(total_mass(&p), m0, "mass conserved");
     }
 }
 
@@ -568,7 +566,7 @@ fn continuity_is_identical_across_runs_and_thread_counts_and_conserves_mass() {
         let mut s = sim("dam-break", &[CONTINUITY, ("solver.spacing", "0.04")]);
         s.advance_to(0.2).expect("stable");
         let p = s.particles().expect("particles");
-        let m: f64 = p.mass.iter().map(|&m| m as f64).sum();
+        let m = total_mass(&p);
         (
             p.position.to_vec(),
             p.velocity.to_vec(),
@@ -583,13 +581,11 @@ fn continuity_is_identical_across_runs_and_thread_counts_and_conserves_mass() {
         .build()
         .expect("pool");
     assert!(a == pool.install(run), "1-thread run differs");
-    let m0: f64 = sim("dam-break", &[("solver.spacing", "0.04")])
-        .particles()
-        .expect("particles")
-        .mass
-        .iter()
-        .map(|&m| m as f64)
-        .sum();
+    let m0 = total_mass(
+        &sim("dam-break", &[("solver.spacing", "0.04")])
+            .particles()
+            .expect("particles"),
+    );
     assert_eq!(a.3, m0, "mass conserved");
 }
 

@@ -200,38 +200,25 @@ impl VerletList {
         out: [&mut [f32]; N],
         term: &impl ListTerm<N>,
     ) -> u64 {
-        let pairs = std::sync::atomic::AtomicU64::new(0);
-        for_each_band(bands, out, |b, band, mut view| {
-            let list = &self.bands[b];
-            let off = band.write.start;
-            let mut count = 0u64;
-            for (k, i) in band.own.clone().enumerate() {
-                let js = &list.j[list.start[k] as usize..list.start[k + 1] as usize];
-                let len = list.len[k] as usize;
-                // Copied once: the term's splats then come from the stack, not
-                // through bounds-checked loads for every chunk.
-                let me = self.rec[i];
-                let pass = ListPass {
-                    term,
-                    rec: &self.rec,
-                    me: &me,
-                    off,
-                };
-                let mut acc = [Half::ZERO; N];
-                for (c, j4) in js.chunks_exact(4).enumerate() {
-                    count += pass.chunk(j4, len - 4 * c, &mut acc, &mut view);
-                }
-                for f in 0..N {
-                    view[f][i - off] += acc[f].sum();
-                }
+        self.each_list(bands, out, |view, p| {
+            let pass = ListPass {
+                term,
+                rec: &self.rec,
+                me: &p.me,
+                off: p.off,
+            };
+            let mut acc = [Half::ZERO; N];
+            let mut count = 0;
+            for (c, j4) in p.js.chunks_exact(4).enumerate() {
+                count += pass.chunk(j4, p.len - 4 * c, &mut acc, view);
             }
-            pairs.fetch_add(count, std::sync::atomic::Ordering::Relaxed);
-        });
-        pairs.into_inner()
+            for f in 0..N {
+                view[f][p.i - p.off] += acc[f].sum();
+            }
+            count
+        })
     }
-}
 
-impl VerletList {
     /// [`VerletList::symmetric_pass`] for up to four results, added into one
     /// interleaved entry per particle, `out[i][k]`: a neighbour's results are
     /// then one 16-byte load, add and store after a 4 × 4 transpose of the
@@ -245,39 +232,73 @@ impl VerletList {
         term: &impl ListTerm<N>,
     ) -> u64 {
         const { assert!(N <= 4, "four results per entry") };
+        self.each_list(bands, [out], |[view], p| {
+            let mut acc = [Half::ZERO; N];
+            let mut count = 0;
+            for (c, j4) in p.js.chunks_exact(4).enumerate() {
+                let valid = Half::index().lt(Half::splat((p.len - 4 * c) as f32));
+                let (to_i, to_j, ok) = term.eval(&p.me, &self.rec, j4, valid);
+                for (a, t) in acc.iter_mut().zip(to_i) {
+                    *a += t;
+                }
+                let mut cols = [Half::ZERO; 4];
+                cols[..N].copy_from_slice(&to_j);
+                for (l, add) in Half::transpose(cols).into_iter().enumerate() {
+                    let e = &mut view[j4[l] as usize - p.off];
+                    *e = (Half::from(*e) + add).to_array();
+                }
+                count += pairs_in(ok.bitmask());
+            }
+            let e = &mut view[p.i - p.off];
+            for f in 0..N {
+                e[f] += acc[f].sum();
+            }
+            count
+        })
+    }
+
+    /// Runs `particle` on each particle's list, band by band
+    /// ([`for_each_band`]) with the band's write views of `out`, and returns
+    /// the sum of what it returns (pairs counted).
+    fn each_list<T: Send, const M: usize>(
+        &self,
+        bands: &[Band],
+        out: [&mut [T]; M],
+        particle: impl Fn(&mut [&mut [T]; M], &Listed) -> u64 + Sync,
+    ) -> u64 {
         let pairs = std::sync::atomic::AtomicU64::new(0);
-        for_each_band(bands, [out], |b, band, [view]| {
+        for_each_band(bands, out, |b, band, mut view| {
             let list = &self.bands[b];
-            let off = band.write.start;
             let mut count = 0u64;
             for (k, i) in band.own.clone().enumerate() {
-                let js = &list.j[list.start[k] as usize..list.start[k + 1] as usize];
-                let len = list.len[k] as usize;
-                let me = self.rec[i];
-                let mut acc = [Half::ZERO; N];
-                for (c, j4) in js.chunks_exact(4).enumerate() {
-                    let valid = Half::index().lt(Half::splat((len - 4 * c) as f32));
-                    let (to_i, to_j, ok) = term.eval(&me, &self.rec, j4, valid);
-                    for (a, t) in acc.iter_mut().zip(to_i) {
-                        *a += t;
-                    }
-                    let mut cols = [Half::ZERO; 4];
-                    cols[..N].copy_from_slice(&to_j);
-                    for (l, add) in Half::transpose(cols).into_iter().enumerate() {
-                        let e = &mut view[j4[l] as usize - off];
-                        *e = (Half::from(*e) + add).to_array();
-                    }
-                    count += pairs_in(ok.bitmask());
-                }
-                let e = &mut view[i - off];
-                for f in 0..N {
-                    e[f] += acc[f].sum();
-                }
+                let p = Listed {
+                    i,
+                    off: band.write.start,
+                    // Copied once: the term's splats then come from the
+                    // stack, not through bounds-checked loads for every chunk.
+                    me: self.rec[i],
+                    js: &list.j[list.start[k] as usize..list.start[k + 1] as usize],
+                    len: list.len[k] as usize,
+                };
+                count += particle(&mut view, &p);
             }
             pairs.fetch_add(count, std::sync::atomic::Ordering::Relaxed);
         });
         pairs.into_inner()
     }
+}
+
+/// One particle's list in a pass ([`VerletList::each_list`]).
+struct Listed<'a> {
+    /// Its sorted index.
+    i: usize,
+    /// The first index of its band's write views.
+    off: usize,
+    /// Its record.
+    me: Record,
+    /// Its neighbours, padded to a multiple of four, `len` of them real.
+    js: &'a [u32],
+    len: usize,
 }
 
 /// What a list pass's chunks share: the term, the records, the particle's

@@ -620,15 +620,13 @@ impl FlotApp {
                     row("time", format!("{:.4} s", d.time));
                     row("dt", format!("{} s", format_number(d.dt, 3)));
                     row("particles", format!("{}", d.particles));
-                    // Counted by a step's pair pass: none before the first.
-                    row(
-                        "neighbours",
-                        if d.step == 0 {
-                            "— (counted from the first step)".to_string()
-                        } else {
-                            format!("{:.1} per particle", d.neighbours_per_particle)
-                        },
-                    );
+                    // SPH counts its neighbours (from the start); grids have none.
+                    if d.neighbours_per_particle > 0.0 {
+                        row(
+                            "neighbours",
+                            format!("{:.1} per particle", d.neighbours_per_particle),
+                        );
+                    }
                     row(
                         "max density error",
                         format!("{:.3}%", 100.0 * d.max_density_error),

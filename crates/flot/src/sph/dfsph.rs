@@ -119,7 +119,7 @@ impl SphSolver {
     /// Sorts by cell at the current positions, then the neighbour lists with
     /// their kernel values, density and the factor α (Bender & Koschier 2017,
     /// eq. 11) in one pass ([`super::pairs::PairLists::build`]).
-    fn neighbourhood<K: Kernel>(&mut self, k: &K) {
+    pub(super) fn neighbourhood<K: Kernel>(&mut self, k: &K) {
         self.x_pred.clone_from(&self.x);
         self.sort_by_cell(5);
         let n = self.x.len();

@@ -758,7 +758,27 @@ impl SphSolver {
         };
         s.max_speed = s.v.iter().map(|v| v.length()).fold(0.0, f32::max);
         s.max_accel = s.gravity.length();
+        s.initial_fields();
         Ok(s)
+    }
+
+    /// The density (and WCSPH's pressure) of the initial state, so that what
+    /// is read before the first step (frame 0 of `flot run`, the app's first
+    /// picture, the first row of `stats.csv`) shows the start as it is, a
+    /// hydrostatic column for instance, not ρ₀ and p = 0 everywhere. The first
+    /// step then reuses the neighbours found here.
+    fn initial_fields(&mut self) {
+        let (kind, h) = (self.params.kernel, self.params.support_radius());
+        match self.params.method {
+            SphMethod::Wcsph => {
+                self.x_pred.clone_from(&self.x);
+                self.neighbour_list(2);
+                with_kernel!(kind, h, |k| self.summation(&k));
+                self.pressure_from_density();
+            }
+            SphMethod::Dfsph => with_kernel!(kind, h, |k| self.neighbourhood(&k)),
+        }
+        self.counters.reset();
     }
 
     /// Parameters in use.

@@ -677,3 +677,31 @@ fn continuity_runaway_points_to_summation() {
     let msg = err.to_string();
     assert!(msg.contains("solver.density_method"), "{msg}");
 }
+
+#[test]
+fn the_start_shows_its_hydrostatic_pressure_before_any_step() {
+    // What is read or written before the first step (frame 0, the app's first
+    // picture) is the initial state: a tank at hydrostatic pressure, with its
+    // neighbours counted, not p = 0 and ρ₀ everywhere.
+    let s = sim("hydrostatic", &[]);
+    assert_eq!(s.diagnostics().step, 0);
+    let depth = s.scene().fluid_height();
+    let view = s.particles().expect("particles");
+    let err =
+        crate::validation::hydrostatic::binned_pressure(&view, f64::from(depth), 9.81, 0).error;
+    // 10%, not the settled tank's 5%: within h of the surface the summation
+    // misses neighbours and the clamp gives p = 0 until the fluid settles
+    // (7.0% here; p = 0 everywhere would be 100%).
+    assert!(err < 0.1, "pressure L2 error at t = 0: {err}");
+    let d = s.diagnostics();
+    assert!(
+        d.neighbours_per_particle > 15.0,
+        "{}",
+        d.neighbours_per_particle
+    );
+    assert!(
+        d.max_density_error > 1e-3,
+        "no hydrostatic compression: {}",
+        d.max_density_error
+    );
+}

@@ -600,7 +600,7 @@ impl<K: Kernel> ListTerm<2> for ForceTerm<'_, K> {
 /// al. 2019 correct δ-SPH), whose Laplacian is not zero at a free surface or wall
 /// where the kernel is cut; as R(a) is zero in a tank at rest, so is this.
 struct ContinuityTerm<'a, K> {
-    force: ForceTerm<'a, K>,
+    force: &'a ForceTerm<'a, K>,
     /// 2(δℓc + c²Δt) (m²/s).
     diffusion: f32,
     /// ρ₀G/c² (kg/m⁴): ρᴴᵢ − ρᴴⱼ = hydrostatic·xᵢⱼ.
@@ -1206,7 +1206,7 @@ impl SphSolver {
             let mut pairs = PairCount::default();
             if continuity {
                 let term = ContinuityTerm {
-                    force: ForceTerm::new(k, &verlet.rec, p, alpha),
+                    force: &term,
                     diffusion,
                     hydrostatic,
                 };

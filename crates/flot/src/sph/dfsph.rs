@@ -151,8 +151,13 @@ impl SphSolver {
     /// Δvᵢ = ε Σⱼ (mⱼ/ρ̄ᵢⱼ)(vⱼ − vᵢ)Wᵢⱼ with ε = `artificial_viscosity`: the
     /// artificial viscosity of DFSPH, where Monaghan's Π (scaled by a sound speed)
     /// would be unstable at incompressible time steps. 1/ρ̄ᵢⱼ is taken as
-    /// ½(1/ρᵢ + 1/ρⱼ), as in the WCSPH force pass. Walls smooth towards their zero
-    /// velocity: a numerical wall friction, the counterpart of Π against walls in WCSPH.
+    /// ½(1/ρᵢ + 1/ρⱼ), as in the WCSPH force pass. Against walls it smooths the
+    /// velocity *into* them (along Σ_b m_b∇ᵢW_ib) towards zero: like Π against
+    /// walls in WCSPH, it acts only on approach. Smoothing the whole velocity
+    /// towards the walls' zero, as before, was a wall friction that held a film
+    /// of fluid on the back wall: the dam break's residual column height
+    /// 31–58% above Martin & Moyce's (`flot validate --only dam-break-dfsph`),
+    /// 2–3% with the approach only.
     fn non_pressure(&mut self, dt: f32) {
         let (nu, eps) = (self.params.viscosity, self.params.artificial_viscosity);
         let inv_rho0 = 1.0 / self.params.rest_density;
@@ -167,8 +172,10 @@ impl SphSolver {
                 let (visc, smooth) = viscous_sums(&p, vi, iri, v, inv_rho);
                 let (visc, smooth) = (visc + ws.f * (iri + inv_rho0) * vi, -smooth);
                 let wall = (0.5 * eps * ws.w * (iri + inv_rho0)).min(1.0);
+                let into = ws.wall_grad.normalize_or_zero();
+                let approach = into * vi.dot(into).max(0.0);
                 let a = nu * visc;
-                (vi + a * dt + 0.5 * eps * smooth - wall * vi, a)
+                (vi + a * dt + 0.5 * eps * smooth - wall * approach, a)
             });
             s.v.par_iter_mut()
                 .zip(s.accel.par_iter_mut())
@@ -191,6 +198,7 @@ impl SphSolver {
         let n = self.x.len();
         let p = &self.params;
         let (rho0, relaxation) = (p.rest_density, p.relaxation);
+        let peak_tol = p.peak_density_tolerance;
         let (tol, max_iter) = match target {
             Target::Density(_) => (p.density_tolerance, p.max_iterations),
             Target::Divergence => (p.divergence_tolerance, p.max_iterations),
@@ -244,7 +252,7 @@ impl SphSolver {
                 let sweep = !(blind_warm && warm_pending);
                 if sweep {
                     // Dρᵢ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ + Σ_b m_b vᵢ·∇W_ib, then κᵢ/ρᵢ from eᵢ ≥ 0.
-                    let total_error = s.lists.map_sum(kappa, |i, p, ws| {
+                    let (total_error, peak) = s.lists.map_sum(kappa, |i, p, ws| {
                         let rate = ws.grad_total.dot(v[i]) - gather_dot(&p, v);
                         let e = match target {
                             Target::Density(w) => ((density[i] - rho0) * w + dt * rate).max(0.0),
@@ -254,8 +262,19 @@ impl SphSolver {
                         (e * gain[i], e as f64)
                     });
                     let error = (total_error / n.max(1) as f64 / rho0 as f64) as f32;
+                    // The mean alone (the paper's and SPlisHSPlasH's criterion)
+                    // let a tall column fall through its own bottom rows: at
+                    // Δx = 0.01 m the dam-break column's compressed rows were so
+                    // few that the mean stayed under 0.1% for 15 steps of free
+                    // fall, and the solve could not stop it after (6% error,
+                    // 46 m/s). The density solve also bounds the largest error.
+                    let peak_ok = match target {
+                        Target::Density(_) => (peak / f64::from(rho0)) as f32 <= peak_tol,
+                        Target::Divergence => true,
+                    };
                     // At least two iterations (Bender & Koschier 2017, Algorithm 2).
-                    let done = error <= tol && (iter >= 2 || target == Target::Divergence);
+                    let done =
+                        error <= tol && peak_ok && (iter >= 2 || target == Target::Divergence);
                     if done || iter >= max_iter {
                         return iter;
                     }

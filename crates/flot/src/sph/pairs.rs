@@ -131,6 +131,8 @@ pub(super) struct Sums {
     /// Σⱼ mⱼ∇ᵢWᵢⱼ + Σ_b m_b∇ᵢW_ib: with it, a sweep's Σⱼ mⱼ(aᵢ − aⱼ)∇Wᵢⱼ is
     /// aᵢ·(this) − Σⱼ aⱼ mⱼ∇Wᵢⱼ, one gather per pair ([`gather_dot`], [`gather_scale`]).
     pub grad_total: Vec2,
+    /// Σ_b m_b∇ᵢW_ib: points into the walls near the particle.
+    pub wall_grad: Vec2,
     /// Σ_b m_bW_ib.
     pub w: f32,
     /// Σ_b m_b (x_ib·∇ᵢW_ib)/(r² + η²).
@@ -147,8 +149,8 @@ pub(super) struct PairLists {
     pub fluid_pairs: u64,
     /// Fluid–wall pairs.
     pub wall_pairs: u64,
-    /// Per-block partial sums of a sweep (reused: no allocation per sweep).
-    partial: Vec<f64>,
+    /// Per-block partial sums and maxima of a sweep (reused: no allocation per sweep).
+    partial: Vec<(f64, f64)>,
 }
 
 impl PairLists {
@@ -264,8 +266,10 @@ impl PairLists {
                             });
                         }
                     }
+                    let wall_grad = Vec2::new(total(bx), total(by));
                     *ws = Sums {
-                        grad_total: Vec2::new(total(bx) + sx, total(by) + sy),
+                        grad_total: wall_grad + Vec2::new(sx, sy),
+                        wall_grad,
                         w: total(bw),
                         f: total(bf),
                     };
@@ -298,29 +302,33 @@ impl PairLists {
             });
     }
 
-    /// Like [`PairLists::map`], with a reduction of the second results (summed
-    /// in block order, so the total does not depend on the thread count).
+    /// Like [`PairLists::map`], with the sum and the maximum of the second
+    /// results (summed in block order, so the total does not depend on the
+    /// thread count).
     pub fn map_sum<T: Send>(
         &mut self,
         out: &mut [T],
         f: impl Fn(usize, Pairs<'_>, &Sums) -> (T, f64) + Sync,
-    ) -> f64 {
+    ) -> (f64, f64) {
         let sums = &self.sums;
-        self.partial.resize(self.blocks.len(), 0.0);
+        self.partial.resize(self.blocks.len(), (0.0, 0.0));
         out.par_chunks_mut(BLOCK)
             .zip(self.blocks.par_iter())
             .zip(self.partial.par_iter_mut())
-            .for_each(|((out, block), sum)| {
-                let mut s = 0.0;
+            .for_each(|((out, block), partial)| {
+                let (mut s, mut m) = (0.0, 0.0f64);
                 for (k, o) in out.iter_mut().enumerate() {
                     let i = block.first + k;
                     let (v, e) = f(i, block.pairs(k), &sums[i]);
                     *o = v;
                     s += e;
+                    m = m.max(e);
                 }
-                *sum = s;
+                *partial = (s, m);
             });
-        self.partial.iter().sum()
+        self.partial
+            .iter()
+            .fold((0.0, 0.0), |(s, m), &(ps, pm)| (s + ps, m.max(pm)))
     }
 }
 

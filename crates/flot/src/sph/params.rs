@@ -133,10 +133,19 @@ pub struct SphParams {
     /// DFSPH: mean density error the constant-density solve iterates down to,
     /// as a fraction of ρ₀, 1e-6 ..= 0.1. Default 1e-3 (0.1%).
     pub density_tolerance: f32,
+    /// DFSPH: largest single-particle density error (fraction of ρ₀) the
+    /// constant-density solve also iterates down to, 1e-4 ..= 1. Default 0.0075:
+    /// the mean alone let a tall column fall through its bottom rows (see
+    /// `sph::dfsph`); with 0.75% the dam break's largest error stays under 1%
+    /// at Δx = 0.04, 0.02 and 0.01 m. 1 leaves the mean alone, as in the paper.
+    pub peak_density_tolerance: f32,
     /// DFSPH: mean |Dρ/Dt|·dt/ρ₀ the divergence-free solve iterates down to,
     /// 1e-6 ..= 0.1. Default 1e-3.
     pub divergence_tolerance: f32,
-    /// DFSPH: most iterations of each solve per step, 1 ..= 10000. Default 100.
+    /// DFSPH: most iterations of each solve per step, 1 ..= 10000. Default 1000:
+    /// a column at rest with p = 0 needs more than 100 to carry its weight to
+    /// the floor in its first steps at Δx = 0.01 m (the dam break's front then
+    /// ran 23% ahead of Martin & Moyce instead of 20%); later steps take 2–10.
     pub max_iterations: u32,
     /// DFSPH: relaxation ω of both solves' updates, κ = ω·e·α/Δt², 0.1 ..= 1.
     /// Default 0.5: against ω = 1 far less pressure noise for the same work
@@ -195,8 +204,9 @@ impl Default for SphParams {
             recover: false,
             gravity_ramp: 0.0,
             density_tolerance: 1e-3,
+            peak_density_tolerance: 0.0075,
+            max_iterations: 1000,
             divergence_tolerance: 1e-3,
-            max_iterations: 100,
             relaxation: 0.5,
             periodic_x: false,
             wall_velocity: WallVelocity::Zero,
@@ -209,7 +219,7 @@ impl SphParams {
     /// Schema of every numeric parameter.
     pub fn specs() -> &'static [ParamSpec<SphParams>] {
         use crate::param;
-        static S: [ParamSpec<SphParams>; 21] = [
+        static S: [ParamSpec<SphParams>; 22] = [
             param!(
                 SphParams,
                 spacing,
@@ -379,6 +389,16 @@ impl SphParams {
                 1e-6,
                 0.1,
                 "DFSPH: mean density error (fraction of ρ₀) the constant-density solve reaches.",
+                log
+            ),
+            param!(
+                SphParams,
+                peak_density_tolerance,
+                "DFSPH peak density tolerance",
+                "",
+                1e-4,
+                1.0,
+                "DFSPH: largest single-particle density error (fraction of ρ₀) the constant-density solve also reaches.",
                 log
             ),
             param!(

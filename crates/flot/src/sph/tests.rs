@@ -47,19 +47,18 @@ fn uniform_flow_feels_no_viscosity() {
 
 #[test]
 fn hydrostatic_tank_matches_rho_g_depth() {
-    hydrostatic_tank(&[], 0, 0.0);
+    hydrostatic_tank(&[], crate::validation::hydrostatic::INSTANT);
 }
 
 #[test]
 fn dfsph_hydrostatic_tank_matches_rho_g_depth() {
-    // DFSPH's κ of the bottom layer also carries the wall reaction, applied
-    // one-sidedly (as in Bender's reference implementation), so it is not the
-    // physical pressure there: the bins within h of the floor are left out.
-    // Its per-step κ also holds the correction of the step's residual density
-    // error, ∝ 1/Δt², which rings from step to step (L2 2–9% here, and more
-    // for a few steps after a change of Δt): the pressure is averaged over
-    // 0.1 s of free steps, as a pressure probe would.
-    hydrostatic_tank(&[("solver.method", "\"dfsph\"")], 1, 0.1);
+    // Read as DFSPH_READING says: the floor bin left out, the pressure averaged
+    // over 0.1 s (the instantaneous L2 is 2–9% here, and more for a few steps
+    // after a change of Δt).
+    hydrostatic_tank(
+        &[("solver.method", "\"dfsph\"")],
+        crate::validation::hydrostatic::DFSPH_READING,
+    );
 }
 
 /// The relaxation is a real knob: a higher ω reaches the same tolerance in
@@ -93,41 +92,14 @@ fn dfsph_relaxation_trades_iterations() {
     assert!(fast < slow, "ω = 0.8: {fast} iterations, ω = 0.3: {slow}");
 }
 
-/// The tank settles with binned pressure, averaged over `average` seconds
-/// after t = 1.5 − `average`, within 5% (L2) of ρg(H − y) over all bins but the lowest `skip`,
-/// density error below 1% and no flow.
-fn hydrostatic_tank(sets: &[(&str, &str)], skip: usize, average: f64) {
+/// The tank settles with binned pressure, read as `reading` says, within 5%
+/// (L2) of ρg(H − y), density error below 1% and no flow.
+fn hydrostatic_tank(sets: &[(&str, &str)], reading: crate::validation::hydrostatic::Reading) {
     let mut s = sim("hydrostatic", sets);
     let depth = s.scene().fluid_height();
-    s.advance_to(1.5 - average).expect("stable");
-    if average > 0.0 {
-        // Past the ringing after advance_to's shortened steps.
-        for _ in 0..10 {
-            s.step().expect("stable");
-        }
-    }
-    // Σ p dt per particle id.
-    let mut sum = std::collections::HashMap::<u32, f64>::new();
-    let mut span = 0.0;
-    while span < average {
-        let t0 = s.time();
-        s.step().expect("stable");
-        span += s.time() - t0;
-        let p = s.particles().expect("particles");
-        for (&id, &pi) in p.id.iter().zip(p.pressure) {
-            *sum.entry(id).or_default() += f64::from(pi) * (s.time() - t0);
-        }
-    }
-    let view = s.particles().expect("particles");
-    let mean: Vec<f32> = if average > 0.0 {
-        view.id.iter().map(|id| (sum[id] / span) as f32).collect()
-    } else {
-        view.pressure.to_vec()
-    };
-    let averaged = crate::sim::ParticleView {
-        pressure: &mean,
-        ..view
-    };
+    let err = crate::validation::hydrostatic::settled_profile(&mut s, reading)
+        .expect("stable")
+        .error;
     let d = s.diagnostics();
     assert!(
         d.max_density_error < 0.01,
@@ -135,8 +107,6 @@ fn hydrostatic_tank(sets: &[(&str, &str)], skip: usize, average: f64) {
         d.max_density_error
     );
     let g = 9.81f64;
-    let err =
-        crate::validation::hydrostatic::binned_pressure(&averaged, f64::from(depth), g, skip).error;
     eprintln!(
         "hydrostatic {sets:?}: binned pressure L2 error {err:.4}, max density error {:.4}, max speed {:.2e} m/s",
         d.max_density_error, d.max_speed
@@ -348,10 +318,10 @@ fn recovery_rolls_back_and_halves_dt() {
 
 #[test]
 fn dfsph_dam_break_front_matches_martin_moyce_in_far_fewer_steps() {
-    // 13%, not 10%: XSPH wall friction, DFSPH's stand-in for Π (unstable at its
-    // time steps), slows the front less; the inviscid front runs 15–18% ahead.
-    // (The front is the fluid's edge, half a spacing beyond the last particle.)
-    let dfsph = dam_break_front(&[("solver.method", "\"dfsph\"")], 0.13);
+    // 20%: free-slip walls and no Π, so DFSPH's front runs ahead of the
+    // experiment as the converged inviscid one does (18–20% at Δx = 0.04, 0.02,
+    // 0.01 m, `flot validate --only dam-break-dfsph`).
+    let dfsph = dam_break_front(&[("solver.method", "\"dfsph\"")], 0.20);
     let wcsph = sim("dam-break", &[("solver.spacing", "0.04")])
         .advance_to(0.2)
         .expect("stable");
@@ -366,6 +336,43 @@ fn dfsph_dam_break_front_matches_martin_moyce_in_far_fewer_steps() {
     assert!(
         dfsph_02 * 5 < wcsph,
         "DFSPH {dfsph_02} steps vs WCSPH {wcsph}"
+    );
+}
+
+#[test]
+fn dfsph_bounds_the_peak_density_error_of_a_tall_column() {
+    // A column 200 particles tall, at rest with p = 0: its compressed bottom
+    // rows are too few to lift the mean error over its 0.1% tolerance while
+    // the column falls into them. The mean criterion alone (peak tolerance 1)
+    // let it fall for 15 steps at Δx = 0.01 m, then the solve could not stop
+    // it (6% error, 46 m/s); the peak criterion holds it from the start.
+    let peak = |tolerance: &str| {
+        let mut s = sim(
+            "dam-break",
+            &[
+                ("solver.method", "\"dfsph\""),
+                ("solver.spacing", "0.01"),
+                ("solver.peak_density_tolerance", tolerance),
+            ],
+        );
+        let mut scene = s.scene().clone();
+        scene.blocks[0].width = 0.2;
+        s = Simulation::new(scene).expect("builds");
+        let mut worst = 0.0f64;
+        for _ in 0..16 {
+            s.step().expect("stable");
+            worst = worst.max(s.diagnostics().max_density_error);
+        }
+        worst
+    };
+    let (bounded, mean_only) = (peak("0.0075"), peak("1"));
+    eprintln!("tall column, largest density error: {bounded:.4} bounded, {mean_only:.4} mean only");
+    // The solve bounds the predicted density; the one summed after the step's
+    // advection reads a little more (1.25% here).
+    assert!(bounded < 0.015, "bounded: {bounded}");
+    assert!(
+        mean_only > 3.0 * bounded,
+        "the mean-only solve: {mean_only}"
     );
 }
 
@@ -385,6 +392,13 @@ fn dam_break_front(sets: &[(&str, &str)], tolerance: f64) -> u64 {
         run.front_error < tolerance,
         "surge front max relative error {}",
         run.front_error
+    );
+    // The column behind drains as the experiment's does: DFSPH's wall
+    // smoothing of the whole velocity held a film on the back wall (31%).
+    assert!(
+        run.height_error < 0.10,
+        "residual height max relative error {}",
+        run.height_error
     );
     run.steps
 }
@@ -551,7 +565,7 @@ fn continuity_rate_is_minus_rho_times_divergence() {
 
 #[test]
 fn continuity_hydrostatic_tank_matches_rho_g_depth() {
-    hydrostatic_tank(&[CONTINUITY], 0, 0.0);
+    hydrostatic_tank(&[CONTINUITY], crate::validation::hydrostatic::INSTANT);
 }
 
 #[test]

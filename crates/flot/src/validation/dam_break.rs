@@ -45,6 +45,11 @@ pub(crate) struct Run {
     pub(crate) front_error: f64,
     /// Residual height, max relative error.
     pub(crate) height_error: f64,
+    /// The mean compression error max(ρ/ρ₀ − 1, 0) over the particles, largest
+    /// at the sample instants.
+    pub(crate) mean_density_error: f64,
+    /// The largest single particle's, at the same instants.
+    pub(crate) max_density_error: f64,
 }
 
 /// Runs `sim` through the reference times, measuring Z(T) and H(τ).
@@ -72,8 +77,12 @@ pub(crate) fn measure(mut sim: Simulation, label: String) -> Result<Run, Validat
     events.sort_by(|x, y| x.0.total_cmp(&y.0));
     let (mut front, mut column) = (Vec::new(), Vec::new());
     let mut steps = 0;
+    let (mut mean_density_error, mut max_density_error) = (0.0f64, 0.0f64);
     for (t, is_front) in events {
         steps += sim.advance_to(t)?;
+        let d = sim.diagnostics();
+        mean_density_error = mean_density_error.max(d.mean_density_error);
+        max_density_error = max_density_error.max(d.max_density_error);
         let p = sim
             .particles()
             .expect("dam-break cases are particle scenes");
@@ -91,6 +100,8 @@ pub(crate) fn measure(mut sim: Simulation, label: String) -> Result<Run, Validat
     Ok(Run {
         front_error: paired(&front, &surge.points),
         height_error: paired(&column, &height.points),
+        mean_density_error,
+        max_density_error,
         label,
         steps,
         front,
@@ -100,9 +111,32 @@ pub(crate) fn measure(mut sim: Simulation, label: String) -> Result<Run, Validat
 
 /// Builds the metrics and plots of a dam-break case from runs ordered coarse
 /// to fine, each with its tolerances; for three runs, adds self-convergence.
-fn report<T>(case: &str, runs: &[(Run, &Plan<T>)]) -> CaseReport {
+/// `density`: the particles carry their own density (SPH; FLIP's carry the rest
+/// density), whose errors are then reported too.
+fn report<T>(case: &str, runs: &[(Run, &Plan<T>)], density: bool) -> CaseReport {
     let mut metrics = Vec::new();
     for (run, plan) in runs {
+        if density {
+            metrics.push(
+                Metric::new(
+                    format!(
+                        "density error, mean over the particles, largest at the samples, {}",
+                        run.label
+                    ),
+                    run.mean_density_error,
+                    DENSITY_TOLERANCE,
+                )
+                .with_note(DENSITY_NOTE),
+            );
+            metrics.push(Metric::new(
+                format!(
+                    "density error, largest single particle at the samples, {}",
+                    run.label
+                ),
+                run.max_density_error,
+                DENSITY_TOLERANCE,
+            ));
+        }
         metrics.push(
             Metric::new(
                 format!(
@@ -189,9 +223,9 @@ fn report<T>(case: &str, runs: &[(Run, &Plan<T>)]) -> CaseReport {
 /// Why the surge-front tolerance is above the 5% target (the issue's rule: a
 /// tolerance changes only with a written reason in the report).
 const FRONT_NOTE: &str = "the 5% target is not met and the tolerance is 20%. The model is \
-inviscid with free-slip walls (SPH's artificial viscosity α = 0.1 vanishes as Δx → 0). SPH and \
-FLIP both converge (self-convergence below 1) to fronts 15–18% ahead of the experiment around \
-T ≈ 1.2–1.6, and both run parallel to it after T ≈ 1.6: the gap is \
+inviscid with free-slip walls (SPH's artificial viscosity α = 0.1 vanishes as Δx → 0). WCSPH, \
+DFSPH and FLIP all converge (self-convergence below 1) to fronts 15–20% ahead of the experiment \
+around T ≈ 1.2–1.6, and run parallel to it after T ≈ 1.6: the gap is \
 the model's, not the discretisation's. Outside the model: the gate's opening, which holds back \
 the early front (the experiment advances only 0.1 a between T = 0.41 and 0.84), and floor \
 friction and surface tension at the experiment's a = 57 mm. Tuning a friction term until the \
@@ -200,10 +234,25 @@ front also depends on the time step, since its PIC share dissipates once per ste
 steps slow it (100 cells: 12.5% at max_dt = 2 ms, 7.5% at 0.5 ms), while pure FLIP, which \
 converges in the step, stays 16–17% ahead (docs/flip-notes.md).";
 
+/// DFSPH's quick run's reason.
+const DFSPH_QUICK_FRONT_NOTE: &str = "coarse run for CI, tolerance 20%: see the full case's \
+note on the 5% target. DFSPH has no Π to dissipate at the coarse resolution (its XSPH smoothing \
+and laminar viscosity do little), so its coarse front already runs as far ahead as the converged \
+one (18–20% at Δx = 0.04, 0.02 and 0.01 m).";
+
 /// The quick run's reason.
 const QUICK_FRONT_NOTE: &str = "coarse run for CI, tolerance 15%: see the full case's note \
 on the 5% target; the coarse front is slowed by numerical dissipation and sits nearer the \
 experiment than the converged one.";
+
+/// The density errors' tolerance, mean and single particle.
+const DENSITY_TOLERANCE: f64 = 0.01;
+
+/// What the density errors are.
+const DENSITY_NOTE: &str = "compression max(ρ/ρ₀ − 1, 0), as the diagnostics report it (free-surface \
+particles under-read by construction); at the instants of the front and height samples, T ≤ 2.5. \
+The 1% target is issue 7's for DFSPH and the usual one of weakly compressible SPH (Monaghan 1994, \
+c = 10 v_max).";
 
 /// Tolerances and notes of one resolution.
 struct Plan<T> {
@@ -224,7 +273,8 @@ const fn plan<T>(resolution: T, front: f64, note: &'static str) -> Plan<T> {
 
 /// SPH: Δx = 0.04 m quick; 0.04, 0.02, 0.01 m full.
 pub(super) fn sph(fidelity: Fidelity) -> Result<CaseReport, ValidationError> {
-    sph_with(fidelity, "dam-break-sph", &[])
+    let quick = plan(0.04, 0.15, QUICK_FRONT_NOTE);
+    sph_with(fidelity, "dam-break-sph", &[], quick)
 }
 
 /// WCSPH with continuity density, at the same resolutions and tolerances.
@@ -233,17 +283,29 @@ pub(super) fn sph_continuity(fidelity: Fidelity) -> Result<CaseReport, Validatio
         fidelity,
         "dam-break-sph-continuity",
         &[("solver.density_method", "\"continuity\"".into())],
+        plan(0.04, 0.15, QUICK_FRONT_NOTE),
     )
 }
 
-/// The SPH case `name` with the overrides `sets`.
+/// DFSPH, at the same resolutions and tolerances but the quick front's.
+pub(super) fn dfsph(fidelity: Fidelity) -> Result<CaseReport, ValidationError> {
+    sph_with(
+        fidelity,
+        "dam-break-dfsph",
+        &[("solver.method", "\"dfsph\"".into())],
+        plan(0.04, 0.20, DFSPH_QUICK_FRONT_NOTE),
+    )
+}
+
+/// The SPH case `name` with the overrides `sets` and the plan of its quick run.
 fn sph_with(
     fidelity: Fidelity,
     name: &str,
     sets: &[(&str, String)],
+    quick: Plan<f32>,
 ) -> Result<CaseReport, ValidationError> {
     let plans: &[Plan<f32>] = match fidelity {
-        Fidelity::Quick => &[plan(0.04, 0.15, QUICK_FRONT_NOTE)],
+        Fidelity::Quick => std::slice::from_ref(&quick),
         Fidelity::Full => &[
             plan(0.04, 0.20, FRONT_NOTE),
             plan(0.02, 0.20, FRONT_NOTE),
@@ -258,7 +320,7 @@ fn sph_with(
         let s = scene("dam-break", &all)?;
         runs.push((measure(Simulation::new(s)?, format!("Δx = {dx} m"))?, p));
     }
-    Ok(report(name, &runs))
+    Ok(report(name, &runs, true))
 }
 
 /// FLIP: 60 cells across the 5 m tank quick; 60, 100, 160 full.
@@ -277,5 +339,5 @@ pub(super) fn flip(fidelity: Fidelity) -> Result<CaseReport, ValidationError> {
         let s = scene("dam-break-flip", &[("solver.resolution", n.to_string())])?;
         runs.push((measure(Simulation::new(s)?, format!("{n} cells"))?, p));
     }
-    Ok(report("dam-break-flip", &runs))
+    Ok(report("dam-break-flip", &runs, false))
 }

@@ -175,6 +175,13 @@ pub fn cases() -> &'static [Case] {
             run: hydrostatic::sph,
         },
         Case {
+            name: "hydrostatic-dfsph",
+            solver: "SPH (DFSPH)",
+            scene: "hydrostatic",
+            description: "still tank: binned pressure (0.1 s average) vs ρg(H − y), L2 relative error",
+            run: hydrostatic::dfsph,
+        },
+        Case {
             name: "hydrostatic-flip",
             solver: "FLIP",
             scene: "hydrostatic",
@@ -194,6 +201,13 @@ pub fn cases() -> &'static [Case] {
             scene: "dam-break",
             description: "Martin & Moyce (1952) n² = 2: surge front Z(T) and residual height H(τ)",
             run: dam_break::sph_continuity,
+        },
+        Case {
+            name: "dam-break-dfsph",
+            solver: "SPH (DFSPH)",
+            scene: "dam-break",
+            description: "Martin & Moyce (1952) n² = 2: surge front Z(T) and residual height H(τ)",
+            run: dam_break::dfsph,
         },
         Case {
             name: "dam-break-flip",

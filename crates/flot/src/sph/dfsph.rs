@@ -8,7 +8,8 @@
 //! 1. non-pressure forces (gravity, interaction, viscosity) give v*;
 //! 2. constant-density solve: iterate until the density predicted at the end of
 //!    the step, ρ*ᵢ = ρᵢ + Δt Σⱼ mⱼ (v*ᵢ − v*ⱼ)·∇Wᵢⱼ, is within `density_tolerance`
-//!    of ρ₀ on average;
+//!    of ρ₀ on average and within `peak_density_tolerance` everywhere (the paper
+//!    has the mean only; see `solve`);
 //! 3. positions x ← x + Δt v*, neighbours, density and the factor αᵢ at the new x;
 //! 4. divergence-free solve: iterate until Dρ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ is within
 //!    `divergence_tolerance` (as |Dρ/Dt|·Δt/ρ₀) on average.

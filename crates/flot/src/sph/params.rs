@@ -137,7 +137,9 @@ pub struct SphParams {
     /// constant-density solve also iterates down to, 1e-4 ..= 1. Default 0.0075:
     /// the mean alone let a tall column fall through its bottom rows (see
     /// `sph::dfsph`); with 0.75% the dam break's largest error stays under 1%
-    /// at Δx = 0.04, 0.02 and 0.01 m. 1 leaves the mean alone, as in the paper.
+    /// at Δx = 0.04, 0.02 and 0.01 m while the front runs (T ≤ 2.5; single
+    /// particles reach 3% later, in the breaking waves). 1 leaves the mean
+    /// alone, as in the paper.
     pub peak_density_tolerance: f32,
     /// DFSPH: mean |Dρ/Dt|·dt/ρ₀ the divergence-free solve iterates down to,
     /// 1e-6 ..= 0.1. Default 1e-3.
@@ -145,7 +147,7 @@ pub struct SphParams {
     /// DFSPH: most iterations of each solve per step, 1 ..= 10000. Default 1000:
     /// a column at rest with p = 0 needs more than 100 to carry its weight to
     /// the floor in its first steps at Δx = 0.01 m (the dam break's front then
-    /// ran 23% ahead of Martin & Moyce instead of 20%); later steps take 2–10.
+    /// ran 23% ahead of Martin & Moyce instead of 20%); most later steps take 2–14.
     pub max_iterations: u32,
     /// DFSPH: relaxation ω of both solves' updates, κ = ω·e·α/Δt², 0.1 ..= 1.
     /// Default 0.5: against ω = 1 far less pressure noise for the same work

@@ -109,7 +109,8 @@ fn profile(
     case: &str,
     label: &str,
     reading: Reading,
-    tolerance: (f64, Option<&str>),
+    tolerance: f64,
+    note: Option<&str>,
 ) -> Result<CaseReport, ValidationError> {
     let depth = f64::from(sim.scene().fluid_height());
     let g = f64::from(-sim.scene().gravity[1]);
@@ -131,11 +132,11 @@ fn profile(
     let l2 = Metric::new(
         format!("pressure profile, L2 relative error, {label}{how}"),
         err,
-        tolerance.0,
+        tolerance,
     );
     Ok(CaseReport {
         metrics: vec![
-            match tolerance.1 {
+            match note {
                 Some(note) => l2.with_note(note),
                 None => l2,
             },
@@ -187,7 +188,8 @@ pub(super) fn sph(fidelity: Fidelity) -> Result<CaseReport, ValidationError> {
         "hydrostatic-sph",
         &format!("Δx = {dx} m"),
         INSTANT,
-        (tolerance, None),
+        tolerance,
+        None,
     )
 }
 
@@ -200,9 +202,9 @@ and iteration caps tried (2026-12-18).";
 
 /// DFSPH: Δx = 0.04 m quick, 0.02 m full, read as [`DFSPH_READING`] says.
 pub(super) fn dfsph(fidelity: Fidelity) -> Result<CaseReport, ValidationError> {
-    let (dx, tolerance) = match fidelity {
-        Fidelity::Quick => (0.04, (0.05, None)),
-        Fidelity::Full => (0.02, (0.03, Some(DFSPH_NOTE))),
+    let (dx, tolerance, note) = match fidelity {
+        Fidelity::Quick => (0.04, 0.05, None),
+        Fidelity::Full => (0.02, 0.03, Some(DFSPH_NOTE)),
     };
     let s = scene(
         "hydrostatic",
@@ -217,6 +219,7 @@ pub(super) fn dfsph(fidelity: Fidelity) -> Result<CaseReport, ValidationError> {
         &format!("Δx = {dx} m"),
         DFSPH_READING,
         tolerance,
+        note,
     )
 }
 
@@ -238,6 +241,7 @@ pub(super) fn flip(fidelity: Fidelity) -> Result<CaseReport, ValidationError> {
         "hydrostatic-flip",
         &format!("{n} cells"),
         INSTANT,
-        (tolerance, None),
+        tolerance,
+        None,
     )
 }

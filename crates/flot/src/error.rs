@@ -93,6 +93,30 @@ pub enum SimError {
         /// What to change.
         remedy: &'static str,
     },
+    /// An iterative solve stopped at its iteration cap short of its tolerances.
+    #[error(
+        "unstable at step {step} (t = {time:.6} s): {solve} stopped at its {iterations}-iteration cap short of its tolerances (mean error {mean:.2e}, allowed {mean_tolerance:.1e}; largest {peak:.2e}, allowed {peak_tolerance:.1e}); {remedy}"
+    )]
+    NotConverged {
+        /// Step number.
+        step: u64,
+        /// Simulated time in seconds.
+        time: f64,
+        /// Which solve.
+        solve: &'static str,
+        /// The cap reached.
+        iterations: u32,
+        /// Mean error left (fraction).
+        mean: f64,
+        /// Largest error left (fraction).
+        peak: f64,
+        /// The mean's tolerance.
+        mean_tolerance: f64,
+        /// The largest's tolerance.
+        peak_tolerance: f64,
+        /// What to change.
+        remedy: &'static str,
+    },
     /// Recovery (rollback and halving dt) was tried and did not help.
     #[error("recovery failed after {attempts} rollbacks: {last}")]
     RecoveryFailed {

@@ -100,7 +100,26 @@ impl SphSolver {
         let keep_warm = dt >= 0.5 * tau;
         self.external_forces(dt);
         self.non_pressure(dt);
-        self.stats.density_iterations = self.solve(dt, Target::Density(dt / tau), keep_warm, 2);
+        let (iterations, left) = self.solve(dt, Target::Density(dt / tau), keep_warm, 2);
+        self.stats.density_iterations = iterations;
+        // A density solve cut off by its cap leaves the fluid compressed and
+        // the next steps worse: a column 400 particles tall at Δx = 0.005 m,
+        // in 5 ms steps, hit the 1000 cap at step 7 and ran to 770 m/s
+        // unreported. No validation run, scene or peer run hits it.
+        if let Some([mean, peak]) = left {
+            let p = &self.params;
+            return Err(SimError::NotConverged {
+                step: self.step,
+                time: self.time,
+                solve: "DFSPH's density solve",
+                iterations,
+                mean: f64::from(mean),
+                peak: f64::from(peak),
+                mean_tolerance: f64::from(p.density_tolerance),
+                peak_tolerance: f64::from(p.peak_density_tolerance),
+                remedy: "lower solver.max_dt (a column at rest 400 particles tall needs steps of about 1 ms from its start) or raise solver.max_iterations",
+            });
+        }
         let (x, v) = (&mut self.x, &self.v);
         self.counters.time(3, || {
             x.par_iter_mut()
@@ -110,7 +129,8 @@ impl SphSolver {
         });
         self.walls_and_checks(4, None)?;
         with_kernel!(self.params.kernel, h, |k| self.neighbourhood(&k));
-        self.stats.divergence_iterations = self.solve(dt, Target::Divergence, keep_warm, 7);
+        // The divergence solve's residual is corrected by the next density solve.
+        self.stats.divergence_iterations = self.solve(dt, Target::Divergence, keep_warm, 7).0;
         self.max_speed = self.v.iter().map(|v| v.length()).fold(0.0, f32::max);
         self.time += advance;
         self.step += 1;
@@ -187,7 +207,9 @@ impl SphSolver {
     }
 
     /// The shared iteration of both solves (Bender & Koschier 2017, Algorithms 2
-    /// and 3) on the step's neighbour lists; returns the number of iterations.
+    /// and 3) on the step's neighbour lists; returns the number of iterations
+    /// and, when it stopped at `max_iterations` short of its tolerances, the
+    /// mean and largest errors left (fractions of ρ₀).
     ///
     /// Warm start (Bender & Koschier 2017 warm-start both solves with the last
     /// step's κ): particles first get half the previous step's κ (as
@@ -195,7 +217,13 @@ impl SphSolver {
     /// them in the density solve, those its first error sweep finds diverging in
     /// the divergence solve; then the iterations correct the rest.
     /// A shortened step (`keep_warm` false) uses the guess but keeps it for the next.
-    fn solve(&mut self, dt: f32, target: Target, keep_warm: bool, phase: usize) -> u32 {
+    fn solve(
+        &mut self,
+        dt: f32,
+        target: Target,
+        keep_warm: bool,
+        phase: usize,
+    ) -> (u32, Option<[f32; 2]>) {
         let n = self.x.len();
         let p = &self.params;
         let (rho0, relaxation) = (p.rest_density, p.relaxation);
@@ -273,11 +301,14 @@ impl SphSolver {
                         Target::Density(_) => (peak / f64::from(rho0)) as f32 <= peak_tol,
                         Target::Divergence => true,
                     };
+                    let within = error <= tol && peak_ok;
                     // At least two iterations (Bender & Koschier 2017, Algorithm 2).
-                    let done =
-                        error <= tol && peak_ok && (iter >= 2 || target == Target::Divergence);
-                    if done || iter >= max_iter {
-                        return iter;
+                    if within && (iter >= 2 || target == Target::Divergence) {
+                        return (iter, None);
+                    }
+                    if iter >= max_iter {
+                        let left = (peak / f64::from(rho0)) as f32;
+                        return (iter, (!within).then_some([error, left]));
                     }
                 }
                 if std::mem::take(&mut warm_pending) {

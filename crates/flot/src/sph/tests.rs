@@ -376,6 +376,34 @@ fn dfsph_bounds_the_peak_density_error_of_a_tall_column() {
     );
 }
 
+#[test]
+fn dfsph_reports_a_density_solve_cut_off_by_its_cap() {
+    // The tall column's first steps need tens of iterations: with a cap of 3
+    // the solve stops short of its tolerances, which is an error naming the
+    // knobs, not a compressed column left to run on.
+    let mut s = sim(
+        "dam-break",
+        &[
+            ("solver.method", "\"dfsph\""),
+            ("solver.spacing", "0.01"),
+            ("solver.max_iterations", "3"),
+        ],
+    );
+    let mut scene = s.scene().clone();
+    scene.blocks[0].width = 0.2;
+    s = Simulation::new(scene).expect("builds");
+    let err = (0..20)
+        .find_map(|_| s.step().err())
+        .expect("the cut-off solve is reported");
+    let msg = err.to_string();
+    assert!(
+        matches!(err, SimError::NotConverged { iterations: 3, .. })
+            && msg.contains("solver.max_iterations")
+            && msg.contains("solver.max_dt"),
+        "{msg}"
+    );
+}
+
 /// Runs the dam break at Δx = 0.04 m (the WCSPH run is `flot validate`'s
 /// `dam-break-sph`) and checks the surge front against Martin & Moyce (1952)
 /// n² = 2 within `tolerance` for T ≤ 2.5; returns the steps taken.

@@ -272,8 +272,9 @@ impl FlotApp {
                         "Simulation unstable: paused",
                     );
                     ui.label(msg);
+                    // Not "raise the sound speed": DFSPH, FLIP and the grid have none.
                     ui.label(
-                        "Lower the time step (CFL, max dt) or raise the sound speed, then reset.",
+                        "Change what the message names, or lower the time step (CFL, max dt); then reset.",
                     );
                     if ui.button("Reset (R)").clicked() {
                         self.state.reset();

@@ -291,6 +291,7 @@ impl SphSolver {
                         (e * gain[i], e as f64)
                     });
                     let error = (total_error / n.max(1) as f64 / rho0 as f64) as f32;
+                    let peak = (peak / f64::from(rho0)) as f32;
                     // The mean alone (the paper's and SPlisHSPlasH's criterion)
                     // let a tall column fall through its own bottom rows: at
                     // Δx = 0.01 m the dam-break column's compressed rows were so
@@ -298,7 +299,7 @@ impl SphSolver {
                     // fall, and the solve could not stop it after (6% error,
                     // 46 m/s). The density solve also bounds the largest error.
                     let peak_ok = match target {
-                        Target::Density(_) => (peak / f64::from(rho0)) as f32 <= peak_tol,
+                        Target::Density(_) => peak <= peak_tol,
                         Target::Divergence => true,
                     };
                     let within = error <= tol && peak_ok;
@@ -307,8 +308,7 @@ impl SphSolver {
                         return (iter, None);
                     }
                     if iter >= max_iter {
-                        let left = (peak / f64::from(rho0)) as f32;
-                        return (iter, (!within).then_some([error, left]));
+                        return (iter, (!within).then_some([error, peak]));
                     }
                 }
                 if std::mem::take(&mut warm_pending) {

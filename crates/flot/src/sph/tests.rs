@@ -339,25 +339,25 @@ fn dfsph_dam_break_front_matches_martin_moyce_in_far_fewer_steps() {
     );
 }
 
+/// A DFSPH column 0.2 m wide and 2 m (200 particles) tall at Δx = 0.01 m, at
+/// rest with p = 0, in the dam-break tank, with `sets` applied.
+fn tall_column(sets: &[(&str, &str)]) -> Simulation {
+    let mut all = vec![("solver.method", "\"dfsph\""), ("solver.spacing", "0.01")];
+    all.extend_from_slice(sets);
+    let mut scene = sim("dam-break", &all).scene().clone();
+    scene.blocks[0].width = 0.2;
+    Simulation::new(scene).expect("builds")
+}
+
 #[test]
 fn dfsph_bounds_the_peak_density_error_of_a_tall_column() {
-    // A column 200 particles tall, at rest with p = 0: its compressed bottom
-    // rows are too few to lift the mean error over its 0.1% tolerance while
-    // the column falls into them. The mean criterion alone (peak tolerance 1)
-    // let it fall for 15 steps at Δx = 0.01 m, then the solve could not stop
-    // it (6% error, 46 m/s); the peak criterion holds it from the start.
+    // Its compressed bottom rows are too few to lift the mean error over its
+    // 0.1% tolerance while the column falls into them. With the mean alone
+    // (peak tolerance 1) the full 1 m dam-break column at this Δx fell for 15
+    // steps, then the solve could not stop it (6% error, 46 m/s); the peak
+    // criterion holds it from the start.
     let peak = |tolerance: &str| {
-        let mut s = sim(
-            "dam-break",
-            &[
-                ("solver.method", "\"dfsph\""),
-                ("solver.spacing", "0.01"),
-                ("solver.peak_density_tolerance", tolerance),
-            ],
-        );
-        let mut scene = s.scene().clone();
-        scene.blocks[0].width = 0.2;
-        s = Simulation::new(scene).expect("builds");
+        let mut s = tall_column(&[("solver.peak_density_tolerance", tolerance)]);
         let mut worst = 0.0f64;
         for _ in 0..16 {
             s.step().expect("stable");
@@ -378,20 +378,10 @@ fn dfsph_bounds_the_peak_density_error_of_a_tall_column() {
 
 #[test]
 fn dfsph_reports_a_density_solve_cut_off_by_its_cap() {
-    // The tall column's first steps need tens of iterations: with a cap of 3
-    // the solve stops short of its tolerances, which is an error naming the
+    // The tall column's first steps need more than three iterations: with a cap
+    // of 3 the solve stops short of its tolerances, which is an error naming the
     // knobs, not a compressed column left to run on.
-    let mut s = sim(
-        "dam-break",
-        &[
-            ("solver.method", "\"dfsph\""),
-            ("solver.spacing", "0.01"),
-            ("solver.max_iterations", "3"),
-        ],
-    );
-    let mut scene = s.scene().clone();
-    scene.blocks[0].width = 0.2;
-    s = Simulation::new(scene).expect("builds");
+    let mut s = tall_column(&[("solver.max_iterations", "3")]);
     let err = (0..20)
         .find_map(|_| s.step().err())
         .expect("the cut-off solve is reported");

@@ -273,8 +273,12 @@ const fn plan<T>(resolution: T, front: f64, note: &'static str) -> Plan<T> {
 
 /// SPH: Δx = 0.04 m quick; 0.04, 0.02, 0.01 m full.
 pub(super) fn sph(fidelity: Fidelity) -> Result<CaseReport, ValidationError> {
-    let quick = plan(0.04, 0.15, QUICK_FRONT_NOTE);
-    sph_with(fidelity, "dam-break-sph", &[], quick)
+    sph_with(
+        fidelity,
+        "dam-break-sph",
+        &[],
+        plan(0.04, 0.15, QUICK_FRONT_NOTE),
+    )
 }
 
 /// WCSPH with continuity density, at the same resolutions and tolerances.

@@ -267,9 +267,11 @@ impl FlotApp {
             );
             ui.scope_builder(egui::UiBuilder::new().max_rect(area), |ui| {
                 egui::Frame::popup(ui.style()).show(ui, |ui| {
+                    // "Stopped", not "unstable": a step refused before it ran
+                    // (too many viscous sub-steps) lands here too.
                     ui.colored_label(
                         Color32::from_rgb(255, 120, 100),
-                        "Simulation unstable: paused",
+                        "Simulation stopped: paused",
                     );
                     ui.label(msg);
                     // Not "raise the sound speed": DFSPH, FLIP and the grid have none.

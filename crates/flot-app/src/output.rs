@@ -5,6 +5,7 @@ use crate::cli::{Format, RunArgs, load_scene, with_threads};
 use crate::vtk;
 use anyhow::{Context, Result, bail};
 use flot::Simulation;
+use flot::params::format_number;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
@@ -20,17 +21,26 @@ pub fn run(args: RunArgs) -> Result<()> {
     if let Some(t) = args.until
         && !(t.is_finite() && t > 0.0 && t <= 1e6)
     {
-        bail!("--until {t}: allowed 0 < SECONDS <= 1e6");
+        bail!(
+            "--until {}: allowed 0 < SECONDS <= 1e6",
+            format_number(t, 7)
+        );
     }
     if let Some(0) = args.steps {
         bail!("--steps must be at least 1");
     }
     let every = match (args.every, args.until) {
         (Some(e), _) if !(e.is_finite() && e > 0.0) => {
-            bail!("--every {e}: must be a positive number of seconds")
+            bail!(
+                "--every {}: must be a positive number of seconds",
+                format_number(e, 7)
+            )
         }
         (Some(e), Some(t)) if t / e > 1e6 => {
-            bail!("--every {e}: would write more than a million frames")
+            bail!(
+                "--every {}: would write more than a million frames",
+                format_number(e, 7)
+            )
         }
         (Some(e), _) => Some(e),
         (None, Some(t)) => Some(t / 50.0),

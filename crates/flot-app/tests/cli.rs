@@ -360,6 +360,28 @@ fn bad_input_is_a_clear_error_not_a_panic() {
             vec!["run", "dam-break", "--until", "nan", "--out", out],
             "--until",
         ),
+        // Written as typed, not as 301 digits.
+        (
+            vec!["run", "dam-break", "--until", "1e300", "--out", out],
+            "--until 1e300: allowed",
+        ),
+        (
+            vec!["render", "dam-break", "--until", "1e300", "--out", out],
+            "--until 1e300: must be",
+        ),
+        (
+            vec![
+                "run",
+                "dam-break",
+                "--until",
+                "1",
+                "--every",
+                "1e-300",
+                "--out",
+                out,
+            ],
+            "--every 1e-300: would write",
+        ),
         (
             vec!["run", "dam-break", "--steps", "0", "--out", out],
             "--steps",

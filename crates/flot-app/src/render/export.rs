@@ -4,6 +4,7 @@
 use super::{ColorField, ColorRange, Image, RenderStyle, ViewTransform, rasterize};
 use anyhow::{Context, Result, bail};
 use flot::Simulation;
+use flot::params::format_number;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -115,7 +116,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     if !(args.until.is_finite() && args.until > 0.0 && args.until <= 1e6) {
         bail!(
             "--until {}: must be a time in seconds, 0 < T <= 1e6",
-            args.until
+            format_number(args.until, 7)
         );
     }
     if !(1..=240).contains(&args.fps) {

@@ -367,7 +367,7 @@ fn bad_input_is_a_clear_error_not_a_panic() {
         ),
         (
             vec!["render", "dam-break", "--until", "1e300", "--out", out],
-            "--until 1e300: must be",
+            "--until 1e300: allowed",
         ),
         (
             vec![

@@ -115,7 +115,7 @@ pub fn write_png(img: &Image, path: &Path) -> Result<()> {
 pub fn run(args: RenderArgs) -> Result<()> {
     if !(args.until.is_finite() && args.until > 0.0 && args.until <= 1e6) {
         bail!(
-            "--until {}: must be a time in seconds, 0 < T <= 1e6",
+            "--until {}: allowed 0 < SECONDS <= 1e6",
             format_number(args.until, 7)
         );
     }

@@ -187,12 +187,12 @@ impl PairLists {
         // and the mask of real neighbours other than particle `skip`; None when
         // the chunk holds none (common in the outer rows of the stencil), which
         // skips the kernel.
-        let chunk = |xi: Vec2, o: &Lanes, base: usize, valid: Pack, skip: f32| {
+        let chunk = |xi: Vec2, o: &Lanes, base: usize, valid: Pack, skip: Option<usize>| {
             let dx = Pack::splat(xi.x) - lane(&o.x, base);
             let dy = Pack::splat(xi.y) - lane(&o.y, base);
             let r2 = dx * dx + dy * dy;
-            let index = Pack::splat(base as f32) + lanes_index;
-            let ok = valid & r2.simd_lt(h2) & index.simd_ne(Pack::splat(skip));
+            let skip = Pack::splat(lane_in_chunk(skip, base));
+            let ok = valid & r2.simd_lt(h2) & lanes_index.simd_ne(skip);
             if ok.to_bitmask() == 0 {
                 return None;
             }
@@ -228,7 +228,7 @@ impl PairLists {
                         (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
                     for r in grid.neighbour_ranges(xi) {
                         for_each_chunk(r, |base, valid| {
-                            let Some((ok, w, gx, gy, f)) = chunk(xi, fl, base, valid, i as f32)
+                            let Some((ok, w, gx, gy, f)) = chunk(xi, fl, base, valid, Some(i))
                             else {
                                 return;
                             };
@@ -254,7 +254,7 @@ impl PairLists {
                         for r in ranges {
                             for_each_chunk(r, |base, valid| {
                                 let Some((ok, w, gx, gy, f)) =
-                                    chunk(xi, &bnd.lanes, base, valid, -1.0)
+                                    chunk(xi, &bnd.lanes, base, valid, None)
                                 else {
                                     return;
                                 };
@@ -427,9 +427,34 @@ pub(super) fn viscous_sums(
     (pair(visc) + rv, pair(smooth) + rs)
 }
 
+/// The lane (as f32) of particle `i` in the chunk of eight starting at `base`,
+/// or −1 (no lane) when it is not there. Relative, so exact at any index: the
+/// absolute index as f32, compared before, is not above 2²⁴ (16.7 M
+/// particles), where a particle could miss itself or drop a neighbour.
+#[inline(always)]
+fn lane_in_chunk(i: Option<usize>, base: usize) -> f32 {
+    i.and_then(|i| i.checked_sub(base))
+        .filter(|&l| l < LANES)
+        .map_or(-1.0, |l| l as f32)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Above 2²⁴ neighbouring indices share an f32: the lane must come from
+    /// the offset, not from the index.
+    #[test]
+    fn own_lane_is_exact_beyond_f32_integers() {
+        let base = 1 << 24;
+        assert_eq!((base as f32) + 1.0, (base + 1) as f32, "the f32 collision");
+        for l in 0..LANES {
+            assert_eq!(lane_in_chunk(Some(base + l), base), l as f32);
+        }
+        assert_eq!(lane_in_chunk(Some(base + LANES), base), -1.0);
+        assert_eq!(lane_in_chunk(Some(base - 1), base), -1.0);
+        assert_eq!(lane_in_chunk(None, base), -1.0);
+    }
 
     /// Every list length (each remainder of the four-pair steps), against f64 sums.
     #[test]

@@ -433,9 +433,9 @@ pub(super) fn viscous_sums(
 /// particles), where a particle could miss itself or drop a neighbour.
 #[inline(always)]
 fn lane_in_chunk(i: Option<usize>, base: usize) -> f32 {
-    i.and_then(|i| i.checked_sub(base))
-        .filter(|&l| l < LANES)
-        .map_or(-1.0, |l| l as f32)
+    // Branch-free: a particle before `base` wraps to a huge offset.
+    let l = i.map_or(usize::MAX, |i| i.wrapping_sub(base));
+    if l < LANES { l as f32 } else { -1.0 }
 }
 
 #[cfg(test)]

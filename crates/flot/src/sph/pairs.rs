@@ -429,11 +429,11 @@ pub(super) fn viscous_sums(
 
 /// The lane (as f32) of particle `i` in the chunk of eight starting at `base`,
 /// or −1 (no lane) when it is not there. Relative, so exact at any index: the
-/// absolute index as f32, compared before, is not above 2²⁴ (16.7 M
+/// absolute index as f32, compared before, is inexact above 2²⁴ (16.7 M
 /// particles), where a particle could miss itself or drop a neighbour.
 #[inline(always)]
 fn lane_in_chunk(i: Option<usize>, base: usize) -> f32 {
-    // Branch-free: a particle before `base` wraps to a huge offset.
+    // A particle before `base` wraps to a huge offset.
     let l = i.map_or(usize::MAX, |i| i.wrapping_sub(base));
     if l < LANES { l as f32 } else { -1.0 }
 }

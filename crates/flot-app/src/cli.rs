@@ -116,6 +116,17 @@ pub fn apply_sets(scene: &mut Scene, sets: &[String]) -> Result<()> {
     Ok(())
 }
 
+/// Checks `--until` (simulated seconds), for `flot run` and `flot render` alike.
+pub fn check_until(t: f64) -> Result<()> {
+    if !(t.is_finite() && t > 0.0 && t <= 1e6) {
+        bail!(
+            "--until {}: allowed 0 < SECONDS <= 1e6",
+            flot::params::format_number(t, 7)
+        );
+    }
+    Ok(())
+}
+
 /// Runs `f` on a rayon pool of `threads` workers (default: all cores).
 pub fn with_threads<R: Send>(threads: Option<usize>, f: impl FnOnce() -> R + Send) -> Result<R> {
     let pool = pool_builder(threads)?

@@ -1,7 +1,7 @@
 //! `flot run`: headless runs writing the scene, statistics and particle or
 //! grid files (CSV, and VTK through [`crate::vtk`]).
 
-use crate::cli::{Format, RunArgs, load_scene, with_threads};
+use crate::cli::{Format, RunArgs, check_until, load_scene, with_threads};
 use crate::vtk;
 use anyhow::{Context, Result, bail};
 use flot::Simulation;
@@ -18,13 +18,8 @@ use std::path::Path;
 /// `particles.pvd` / `grid.pvd` collections.
 pub fn run(args: RunArgs) -> Result<()> {
     let scene = load_scene(&args.scene, &args.set)?;
-    if let Some(t) = args.until
-        && !(t.is_finite() && t > 0.0 && t <= 1e6)
-    {
-        bail!(
-            "--until {}: allowed 0 < SECONDS <= 1e6",
-            format_number(t, 7)
-        );
+    if let Some(t) = args.until {
+        check_until(t)?;
     }
     if let Some(0) = args.steps {
         bail!("--steps must be at least 1");

@@ -4,7 +4,6 @@
 use super::{ColorField, ColorRange, Image, RenderStyle, ViewTransform, rasterize};
 use anyhow::{Context, Result, bail};
 use flot::Simulation;
-use flot::params::format_number;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -113,12 +112,7 @@ pub fn write_png(img: &Image, path: &Path) -> Result<()> {
 
 /// Executes `flot render`.
 pub fn run(args: RenderArgs) -> Result<()> {
-    if !(args.until.is_finite() && args.until > 0.0 && args.until <= 1e6) {
-        bail!(
-            "--until {}: allowed 0 < SECONDS <= 1e6",
-            format_number(args.until, 7)
-        );
-    }
+    crate::cli::check_until(args.until)?;
     if !(1..=240).contains(&args.fps) {
         bail!("--fps {}: allowed 1 ..= 240", args.fps);
     }

@@ -117,7 +117,7 @@ impl SphSolver {
                 peak: f64::from(peak),
                 mean_tolerance: f64::from(p.density_tolerance),
                 peak_tolerance: f64::from(p.peak_density_tolerance),
-                remedy: "lower solver.max_dt (a column at rest 400 particles tall needs steps of about 1 ms from its start) or raise solver.max_iterations",
+                remedy: "lower solver.max_dt or raise solver.max_iterations",
             });
         }
         let (x, v) = (&mut self.x, &self.v);

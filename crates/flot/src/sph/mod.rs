@@ -191,6 +191,27 @@ pub struct SphSolver {
     counters: Counters,
 }
 
+/// DFSPH's bound on the step from the largest non-pressure acceleration `a`
+/// (gravity at least): Δt ≤ ½√(ε Δx / a), ε = `peak_density_tolerance`, so
+/// that a step's fall under `a` moves a particle by a quarter of ε·Δx at most.
+///
+/// Without it DFSPH's step was capped at `max_dt` (5 ms) only. From rest
+/// with p = 0, a column falls onto its bottom rows while the Jacobi-like sweeps
+/// carry the pressure up it about one neighbour per iteration, and at fine
+/// spacing 5 ms (2.5 ms where frames halved it) let the start go wrong: the dam
+/// break at Δx = 0.005 m (400 rows) reached 35% density error and 17 kJ of
+/// kinetic energy by t = 0.03 s, unreported, against 66 J at Δx = 0.01 m with
+/// 1 ms steps; at Δx = 0.01 m a jet reached 4.3 m/s at t = 0.04 s (1.2 m/s with
+/// 1 or 2 ms steps). With this bound (0.98, 1.4, 1.6 ms at Δx = 0.005, 0.01,
+/// 0.0141 m), the kinetic energy at t = 0.01 to 0.05 s agrees within 4% at
+/// all three spacings, and the peer run (10k, 0.5 s) takes 500 steps instead
+/// of 471 in the same time: the start's steps need fewer iterations. Coarse
+/// scenes keep their long steps (2.8 ms at Δx = 0.04 m, `max_dt` from
+/// Δx = 0.13 m).
+fn dfsph_fall_dt(p: &SphParams, a: f32) -> f32 {
+    0.5 * (p.peak_density_tolerance * p.spacing / a).sqrt()
+}
+
 impl std::fmt::Debug for SphSolver {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SphSolver")
@@ -821,6 +842,9 @@ impl SphSolver {
                 }
                 if self.max_accel > 0.0 {
                     dt = dt.min(0.25 * (l / self.max_accel).sqrt());
+                    if p.method == SphMethod::Dfsph {
+                        dt = dt.min(dfsph_fall_dt(p, self.max_accel));
+                    }
                 }
                 dt.min(p.max_dt)
             }
@@ -832,16 +856,24 @@ impl SphSolver {
     /// `limit` (s), and the time (s, f64) the step advances the clock by: exactly
     /// `limit` on the step that reaches it, so that `advance_to` lands on its
     /// target instead of leaving a rounding sliver of a step (f32 Δt summed in f64).
+    ///
+    /// The time left to `limit` is split into equal steps no longer than the
+    /// free one. Before, full steps ran until one or two shortened ones landed on
+    /// it, and the alternating lengths kept DFSPH's resting tank moving: stepped
+    /// to frames every 0.01 s, its kinetic energy after 3 s was 1.35 J and its
+    /// fastest particle 0.25 m/s; with equal steps 0.0075 J and 0.016 m/s
+    /// (0.26 J and 0.0018 J with frames every 0.25 s). The window steps to its
+    /// frames the same way.
     fn choose_dt(&self, limit: f64) -> (f32, f64) {
-        let dt = self.free_dt() as f64;
-        // Reach `limit` in one or two even steps rather than leaving a sliver: a
-        // tiny last step is harmless to WCSPH but makes DFSPH's κ ∝ 1/Δt² explode.
-        let dt = if limit <= dt {
+        let free = self.free_dt() as f64;
+        // Equal steps leave no sliver either: a tiny last step is harmless to
+        // WCSPH but makes DFSPH's κ ∝ 1/Δt² explode.
+        let dt = if limit <= free {
             limit
-        } else if limit < 2.0 * dt {
-            0.5 * limit
+        } else if limit.is_finite() {
+            limit / (limit / free).ceil()
         } else {
-            dt
+            free
         };
         let dt = dt.max(1e-12);
         (dt as f32, dt)

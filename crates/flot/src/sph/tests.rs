@@ -54,11 +54,33 @@ fn hydrostatic_tank_matches_rho_g_depth() {
 fn dfsph_hydrostatic_tank_matches_rho_g_depth() {
     // Read as DFSPH_READING says: the floor bin left out, the pressure averaged
     // over 0.1 s (the instantaneous L2 is 2–9% here, and more for a few steps
-    // after a change of Δt).
+    // after a change of Δt). At Δx = 0.02 m, not the scene's 0.04 m: there the
+    // profile is 5% steeper than ρ₀g (L2 4.9–5.0%, on the 5% limit), and the
+    // error halves with Δx (2.4–2.6% here), a discretisation error.
     hydrostatic_tank(
-        &[("solver.method", "\"dfsph\"")],
+        &[("solver.method", "\"dfsph\""), ("solver.spacing", "0.02")],
         crate::validation::hydrostatic::DFSPH_READING,
     );
+}
+
+#[test]
+fn dfsph_tank_stays_at_rest_when_stepped_to_frames() {
+    // Frames every 0.01 s, as `flot run --every 0.01` and the window step. With
+    // full steps then one or two shortened ones to land on each frame, the
+    // alternating lengths kept the tank moving (0.25 m/s after 3 s, 1.35 J);
+    // equal steps per frame: 0.016 m/s, 0.0075 J.
+    let mut s = sim("hydrostatic", &[("solver.method", "\"dfsph\"")]);
+    let mut t = 0.0;
+    while t < 3.0 - 1e-9 {
+        t += 0.01;
+        s.advance_to(t).expect("stable");
+    }
+    let d = s.diagnostics();
+    eprintln!(
+        "DFSPH tank after 3 s in frames of 0.01 s: max speed {:.4} m/s",
+        d.max_speed
+    );
+    assert!(d.max_speed < 0.05, "max speed {} m/s", d.max_speed);
 }
 
 /// The relaxation is a real knob: a higher ω reaches the same tolerance in
@@ -319,7 +341,7 @@ fn recovery_rolls_back_and_halves_dt() {
 #[test]
 fn dfsph_dam_break_front_matches_martin_moyce_in_far_fewer_steps() {
     // 20%: free-slip walls and no Π, so DFSPH's front runs ahead of the
-    // experiment as the converged inviscid one does (18–20% at Δx = 0.04, 0.02,
+    // experiment as the converged inviscid one does (17–20% at Δx = 0.04, 0.02,
     // 0.01 m, `flot validate --only dam-break-dfsph`).
     let dfsph = dam_break_front(&[("solver.method", "\"dfsph\"")], 0.20);
     let wcsph = sim("dam-break", &[("solver.spacing", "0.04")])
@@ -368,8 +390,9 @@ fn dfsph_bounds_the_peak_density_error_of_a_tall_column() {
     let (bounded, mean_only) = (peak("0.0075"), peak("1"));
     eprintln!("tall column, largest density error: {bounded:.4} bounded, {mean_only:.4} mean only");
     // The solve bounds the predicted density; the one summed after the step's
-    // advection reads a little more (1.25% here).
-    assert!(bounded < 0.015, "bounded: {bounded}");
+    // advection can read more: 1.25% here with 5 ms steps, 0.75% with the fall
+    // bound on the step (`dfsph_fall_dt`).
+    assert!(bounded < 0.01, "bounded: {bounded}");
     assert!(
         mean_only > 3.0 * bounded,
         "the mean-only solve: {mean_only}"

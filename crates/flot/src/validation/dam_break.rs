@@ -238,7 +238,7 @@ converges in the step, stays 16–17% ahead (docs/flip-notes.md).";
 const DFSPH_QUICK_FRONT_NOTE: &str = "coarse run for CI, tolerance 20%: see the full case's \
 note on the 5% target. DFSPH has no Π to dissipate at the coarse resolution (its XSPH smoothing \
 and laminar viscosity do little), so its coarse front already runs as far ahead as the converged \
-one (18–20% at Δx = 0.04, 0.02 and 0.01 m).";
+one (17–20% at Δx = 0.04, 0.02 and 0.01 m).";
 
 /// The quick run's reason.
 const QUICK_FRONT_NOTE: &str = "coarse run for CI, tolerance 15%: see the full case's note \

@@ -90,14 +90,21 @@ impl SphSolver {
         }
         let (dt, advance) = self.choose_dt(dt_limit);
         self.dt = dt;
-        // A step shortened to land on a requested time (down to a rounding
-        // sliver) corrects the density error left by earlier steps over the
-        // free step τ, not over itself: ρ* − ρ₀ taken as (ρ − ρ₀)·Δt/τ + Δt·Dρ/Dt.
-        // Correcting it all within the sliver needs velocities ∝ 1/Δt (6e3 m/s
-        // in a tank at rest after a 2e-9 s step, before this).
-        let tau = self.free_dt().max(dt);
-        // Nor is its κ (∝ 1/Δt for the residual it corrects) a guess for the next step.
-        let keep_warm = dt >= 0.5 * tau;
+        // A step much shorter than the free one (down to a rounding sliver, to
+        // land on a requested time) corrects the density error left by earlier
+        // steps over τ = max(Δt, half the free step), not over itself: ρ* − ρ₀
+        // taken as (ρ − ρ₀)·Δt/τ + Δt·Dρ/Dt. Correcting it all within the sliver
+        // needs velocities ∝ 1/Δt (6e3 m/s in a tank at rest after a 2e-9 s
+        // step, before this). Steps of at least half the free one correct it
+        // over themselves: with τ the free step for every step, a resting tank
+        // stepped to frames of 34–37 ms (a window's, 28 FPS) reached 0.49 m/s
+        // where frames of a constant 1/28 s left it at 0.02 m/s; with this,
+        // 0.013 m/s.
+        let free = self.free_dt();
+        let tau = dt.max(0.5 * free);
+        // Nor is a sliver's κ (∝ 1/Δt for the residual it corrects) a guess
+        // for the next step.
+        let keep_warm = dt >= 0.5 * free;
         self.external_forces(dt);
         self.non_pressure(dt);
         let (iterations, left) = self.solve(dt, Target::Density(dt / tau), keep_warm, 2);

@@ -203,8 +203,8 @@ pub struct SphSolver {
 /// kinetic energy by t = 0.03 s, unreported, against 66 J at Δx = 0.01 m with
 /// 1 ms steps; at Δx = 0.01 m a jet reached 4.3 m/s at t = 0.04 s (1.2 m/s with
 /// 1 or 2 ms steps). With this bound (0.98, 1.4, 1.6 ms at Δx = 0.005, 0.01,
-/// 0.0141 m), the kinetic energy at t = 0.01 to 0.05 s agrees within 4% at
-/// all three spacings, and the peer run (10k, 0.5 s) takes 500 steps instead
+/// 0.0141 m), the kinetic energy at t = 0.01 to 0.05 s agrees within 3% at
+/// all three spacings, and the peer run (10k, 0.5 s) takes 498 steps instead
 /// of 471 in the same time: the start's steps need fewer iterations. Coarse
 /// scenes keep their long steps (2.8 ms at Δx = 0.04 m, `max_dt` from
 /// Δx = 0.13 m).

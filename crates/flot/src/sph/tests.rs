@@ -65,22 +65,31 @@ fn dfsph_hydrostatic_tank_matches_rho_g_depth() {
 
 #[test]
 fn dfsph_tank_stays_at_rest_when_stepped_to_frames() {
-    // Frames every 0.01 s, as `flot run --every 0.01` and the window step. With
-    // full steps then one or two shortened ones to land on each frame, the
-    // alternating lengths kept the tank moving (0.25 m/s after 3 s, 1.35 J);
-    // equal steps per frame: 0.016 m/s, 0.0075 J.
-    let mut s = sim("hydrostatic", &[("solver.method", "\"dfsph\"")]);
-    let mut t = 0.0;
-    while t < 3.0 - 1e-9 {
-        t += 0.01;
-        s.advance_to(t).expect("stable");
+    // Frames every 0.01 s (`flot run --every 0.01`) and frames of 34–37 ms (a
+    // window at 28 FPS), past the settling of the first seconds. Full steps
+    // then one or two shortened ones to land on each frame kept the tank
+    // moving (0.25 m/s at 3 s with 0.01 s frames); equal steps per frame leave
+    // it at rest, once each corrects the residual over itself, not over the
+    // free step (the window's frames, over 3–10 s: 0.49 → 0.013 m/s).
+    for (what, frames) in [
+        ("0.01 s", &[0.01][..]),
+        ("34–37 ms", &[0.034, 0.037, 0.0355, 0.0362, 0.0341][..]),
+    ] {
+        let mut s = sim("hydrostatic", &[("solver.method", "\"dfsph\"")]);
+        let (mut t, mut fastest) = (0.0, 0.0f64);
+        for dt in frames.iter().cycle() {
+            t += dt;
+            s.advance_to(t).expect("stable");
+            if t > 3.0 {
+                fastest = fastest.max(s.diagnostics().max_speed);
+            }
+            if t >= 6.0 {
+                break;
+            }
+        }
+        eprintln!("DFSPH tank, frames of {what}: fastest particle over 3–6 s {fastest:.4} m/s");
+        assert!(fastest < 0.05, "frames of {what}: {fastest} m/s");
     }
-    let d = s.diagnostics();
-    eprintln!(
-        "DFSPH tank after 3 s in frames of 0.01 s: max speed {:.4} m/s",
-        d.max_speed
-    );
-    assert!(d.max_speed < 0.05, "max speed {} m/s", d.max_speed);
 }
 
 /// The relaxation is a real knob: a higher ω reaches the same tolerance in

@@ -203,7 +203,7 @@ pub struct SphSolver {
 /// kinetic energy by t = 0.03 s, unreported, against 66 J at Δx = 0.01 m with
 /// 1 ms steps; at Δx = 0.01 m a jet reached 4.3 m/s at t = 0.04 s (1.2 m/s with
 /// 1 or 2 ms steps). With this bound (0.98, 1.4, 1.6 ms at Δx = 0.005, 0.01,
-/// 0.0141 m), the kinetic energy at t = 0.01 to 0.05 s agrees within 3% at
+/// 0.0141 m), the kinetic energy at t = 0.01 to 0.05 s agrees within 3.1% at
 /// all three spacings, and the peer run (10k, 0.5 s) takes 498 steps instead
 /// of 471 in the same time: the start's steps need fewer iterations. Coarse
 /// scenes keep their long steps (2.8 ms at Δx = 0.04 m, `max_dt` from
@@ -861,9 +861,10 @@ impl SphSolver {
     /// free one. Before, full steps ran until one or two shortened ones landed on
     /// it, and the alternating lengths kept DFSPH's resting tank moving: stepped
     /// to frames every 0.01 s, its kinetic energy after 3 s was 1.35 J and its
-    /// fastest particle 0.25 m/s; with equal steps 0.0075 J and 0.016 m/s
-    /// (0.26 J and 0.0018 J with frames every 0.25 s). The window steps to its
-    /// frames the same way.
+    /// fastest particle 0.25 m/s; with equal steps (and each DFSPH step
+    /// correcting the residual over itself, `try_step_dfsph`) 0.0078 J and
+    /// 0.012 m/s (0.26 J and 0.0041 J with frames every 0.25 s). The window
+    /// steps to its frames the same way.
     fn choose_dt(&self, limit: f64) -> (f32, f64) {
         let free = self.free_dt() as f64;
         // Equal steps leave no sliver either: a tiny last step is harmless to

@@ -55,8 +55,9 @@ fn dfsph_hydrostatic_tank_matches_rho_g_depth() {
     // Read as DFSPH_READING says: the floor bin left out, the pressure averaged
     // over 0.1 s (the instantaneous L2 is 2–9% here, and more for a few steps
     // after a change of Δt). At Δx = 0.02 m, not the scene's 0.04 m: there the
-    // profile is 5% steeper than ρ₀g (L2 4.9–5.0%, on the 5% limit), and the
-    // error halves with Δx (2.4–2.6% here), a discretisation error.
+    // profile is about 5% steeper than ρ₀g (L2 4.9–5.3%, on or over the 5%
+    // limit), and the error halves with Δx (2.4–2.6% here), a discretisation
+    // error.
     hydrostatic_tank(
         &[("solver.method", "\"dfsph\""), ("solver.spacing", "0.02")],
         crate::validation::hydrostatic::DFSPH_READING,

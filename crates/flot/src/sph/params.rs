@@ -119,7 +119,10 @@ pub struct SphParams {
     /// Fixed time step (s), 1e-7 ..= 0.1; unset: adaptive. Default unset.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fixed_dt: Option<f32>,
-    /// Largest adaptive time step (s), 1e-7 ..= 0.1. Default 0.005.
+    /// Largest adaptive time step (s), 1e-7 ..= 0.1. Default 0.005. DFSPH's
+    /// step is also bounded by the fall under the largest non-pressure
+    /// acceleration a, ½√(ε Δx / a) with ε = `peak_density_tolerance` (0.98 ms
+    /// at Δx = 0.005 m, 2.8 ms at 0.04 m, this cap from Δx = 0.13 m).
     pub max_dt: f32,
     /// ρ/ρ₀ above which the run is declared unstable, 1.01 ..= 1000. Default 5.
     pub max_density_ratio: f32,
@@ -139,7 +142,8 @@ pub struct SphParams {
     /// `sph::dfsph`); with 0.75% the dam break's largest error stays under 1%
     /// at Δx = 0.04, 0.02 and 0.01 m while the front runs (T ≤ 2.5; single
     /// particles reach 3% later, in the breaking waves). 1 leaves the mean
-    /// alone, as in the paper.
+    /// alone, as in the paper. It also sets DFSPH's bound on the step (see
+    /// `max_dt`): a step's fall moves a particle by a quarter of ε·Δx at most.
     pub peak_density_tolerance: f32,
     /// DFSPH: mean |Dρ/Dt|·dt/ρ₀ the divergence-free solve iterates down to,
     /// 1e-6 ..= 0.1. Default 1e-3.
@@ -361,7 +365,7 @@ impl SphParams {
                 "s",
                 1e-7,
                 0.1,
-                "Largest adaptive time step.",
+                "Largest adaptive time step. DFSPH's step is also bounded by ½√(ε Δx / a), ε the peak density tolerance, a the largest non-pressure acceleration.",
                 log
             ),
             param!(
@@ -400,7 +404,7 @@ impl SphParams {
                 "",
                 1e-4,
                 1.0,
-                "DFSPH: largest single-particle density error (fraction of ρ₀) the constant-density solve also reaches.",
+                "DFSPH: largest single-particle density error (fraction of ρ₀) the constant-density solve also reaches; it also bounds the step, ½√(ε Δx / a).",
                 log
             ),
             param!(

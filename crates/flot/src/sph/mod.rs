@@ -202,8 +202,8 @@ pub struct SphSolver {
 /// break at Δx = 0.005 m (400 rows) reached 35% density error and 17 kJ of
 /// kinetic energy by t = 0.03 s, unreported, against 66 J at Δx = 0.01 m with
 /// 1 ms steps; at Δx = 0.01 m a jet reached 4.3 m/s at t = 0.04 s (1.2 m/s with
-/// 1 or 2 ms steps). With this bound (0.98, 1.4, 1.6 ms at Δx = 0.005, 0.01,
-/// 0.0141 m), the kinetic energy at t = 0.01 to 0.05 s agrees within 3.1% at
+/// 1 or 2 ms steps). With this bound (under gravity and the default ε: 0.98,
+/// 1.4, 1.6 ms at Δx = 0.005, 0.01, 0.0141 m), the kinetic energy at t = 0.01 to 0.05 s agrees within 3.1% at
 /// all three spacings, and the peer run (10k, 0.5 s) takes 498 steps instead
 /// of 471 in the same time: the start's steps need fewer iterations. Coarse
 /// scenes keep their long steps (2.8 ms at Δx = 0.04 m, `max_dt` from

@@ -121,8 +121,9 @@ pub struct SphParams {
     pub fixed_dt: Option<f32>,
     /// Largest adaptive time step (s), 1e-7 ..= 0.1. Default 0.005. DFSPH's
     /// step is also bounded by the fall under the largest non-pressure
-    /// acceleration a, ½√(ε Δx / a) with ε = `peak_density_tolerance` (0.98 ms
-    /// at Δx = 0.005 m, 2.8 ms at 0.04 m, this cap from Δx = 0.13 m).
+    /// acceleration a, ½√(ε Δx / a) with ε = `peak_density_tolerance` (under
+    /// gravity alone and the default ε: 0.98 ms at Δx = 0.005 m, 2.8 ms at
+    /// 0.04 m, this cap from Δx = 0.13 m).
     pub max_dt: f32,
     /// ρ/ρ₀ above which the run is declared unstable, 1.01 ..= 1000. Default 5.
     pub max_density_ratio: f32,

@@ -9,7 +9,9 @@
 //! 2. constant-density solve: iterate until the density predicted at the end of
 //!    the step, ρ*ᵢ = ρᵢ + Δt Σⱼ mⱼ (v*ᵢ − v*ⱼ)·∇Wᵢⱼ, is within `density_tolerance`
 //!    of ρ₀ on average and within `peak_density_tolerance` everywhere (the paper
-//!    has the mean only; see `solve`);
+//!    has the mean only; see `solve`); of the error left by earlier steps,
+//!    ρᵢ − ρ₀, at most `max_residual_correction`·ρ₀ is corrected per step (the
+//!    paper corrects all of it: an overlapping start explodes);
 //! 3. positions x ← x + Δt v*, neighbours, density and the factor αᵢ at the new x;
 //! 4. divergence-free solve: iterate until Dρ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ is within
 //!    `divergence_tolerance` (as |Dρ/Dt|·Δt/ρ₀) on average.
@@ -235,6 +237,7 @@ impl SphSolver {
         let p = &self.params;
         let (rho0, relaxation) = (p.rest_density, p.relaxation);
         let peak_tol = p.peak_density_tolerance;
+        let residual_cap = p.max_residual_correction * rho0;
         let (tol, max_iter) = match target {
             Target::Density(_) => (p.density_tolerance, p.max_iterations),
             Target::Divergence => (p.divergence_tolerance, p.max_iterations),
@@ -291,7 +294,13 @@ impl SphSolver {
                     let (total_error, peak) = s.lists.map_sum(kappa, |i, p, ws| {
                         let rate = ws.grad_total.dot(v[i]) - gather_dot(&p, v);
                         let e = match target {
-                            Target::Density(w) => ((density[i] - rho0) * w + dt * rate).max(0.0),
+                            // The residual from earlier steps is corrected
+                            // by at most `max_residual_correction` per step:
+                            // corrected at once, an overlap of 148% (particles
+                            // placed at random) became velocities of 1.9 km/s.
+                            Target::Density(w) => {
+                                (((density[i] - rho0) * w).min(residual_cap) + dt * rate).max(0.0)
+                            }
                             Target::Divergence => (rate * dt).max(0.0),
                         };
                         // κ = e·α/Δt² for both: the divergence error e is Dρ/Dt·Δt.

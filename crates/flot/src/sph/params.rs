@@ -159,6 +159,16 @@ pub struct SphParams {
     /// (see `sph::dfsph`); 0.7 takes 12% less time on the dam break, with the
     /// hydrostatic tank's pressure error 4.9% instead of 4.2%.
     pub relaxation: f32,
+    /// DFSPH: largest part of a particle's density error left by earlier
+    /// steps (ρ − ρ₀, a fraction of ρ₀) that one step's density solve
+    /// corrects, 1e-3 ..= 10; the rest waits for the next steps. Default 0.02:
+    /// above what a converged step leaves (`peak_density_tolerance`), so that
+    /// only overlapping starts, pours and splashes meet it. Corrected at once
+    /// (10, as in the paper), the seed's random scene (up to 148% compressed
+    /// where particles overlap) was thrown apart at 1.9 km/s and still moved
+    /// at 27 m/s after 3 s; with 0.02, at up to 26 m/s (free fall over its
+    /// 15 m reaches 17 m/s), 0.18 m/s after 3 s.
+    pub max_residual_correction: f32,
     /// Periodic in x: a particle leaving through x = width re-enters at x = 0, and
     /// particles interact across that seam; wall particles line the floor and the
     /// ceiling only. WCSPH only. Default false.
@@ -215,6 +225,7 @@ impl Default for SphParams {
             max_iterations: 1000,
             divergence_tolerance: 1e-3,
             relaxation: 0.5,
+            max_residual_correction: 0.02,
             periodic_x: false,
             wall_velocity: WallVelocity::Zero,
             neighbour_skin: 0.1,
@@ -226,7 +237,7 @@ impl SphParams {
     /// Schema of every numeric parameter.
     pub fn specs() -> &'static [ParamSpec<SphParams>] {
         use crate::param;
-        static S: [ParamSpec<SphParams>; 22] = [
+        static S: [ParamSpec<SphParams>; 23] = [
             param!(
                 SphParams,
                 spacing,
@@ -426,6 +437,16 @@ impl SphParams {
                 0.1,
                 1.0,
                 "DFSPH: relaxation of the pressure solves' updates; higher converges in fewer iterations, with noisier pressure."
+            ),
+            param!(
+                SphParams,
+                max_residual_correction,
+                "DFSPH residual per step",
+                "",
+                1e-3,
+                10.0,
+                "DFSPH: largest part of a particle's leftover density error (fraction of ρ₀) one step corrects; overlapping starts relax over several steps instead of exploding.",
+                log
             ),
             param!(
                 SphParams,

@@ -178,6 +178,45 @@ fn violent_scene_stays_in_domain_finite_and_conserves_mass() {
     }
 }
 
+/// DFSPH on the seed's random start (particles overlapping up to 148%): the
+/// leftover compression is corrected by at most `max_residual_correction` a
+/// step. Sampled every 0.05 s: corrected at once (10, the paper's DFSPH), the
+/// fastest particle reaches 511 m/s and 26 m/s are left after 3 s; with the
+/// default, 15.9 m/s and 0.18 m/s.
+#[test]
+fn dfsph_relaxes_an_overlapping_start_without_exploding() {
+    let run = |cap: &str| {
+        let mut s = sim(
+            "random",
+            &[
+                ("solver.method", "\"dfsph\""),
+                ("solver.max_residual_correction", cap),
+            ],
+        );
+        let mut peak = 0.0f64;
+        for k in 1..=60 {
+            s.advance_to(0.05 * k as f64).expect("stable");
+            peak = peak.max(s.diagnostics().max_speed);
+        }
+        let d = s.diagnostics();
+        eprintln!(
+            "random scene, DFSPH, max_residual_correction {cap}: fastest {peak:.1} m/s over 3 s, {:.2} m/s at 3 s, max density error {:.4}",
+            d.max_speed, d.max_density_error
+        );
+        (peak, d.max_speed, d.max_density_error)
+    };
+    let (peak, end, error) = run("0.02");
+    // Free fall over the box's 15 m reaches 17 m/s.
+    assert!(peak < 40.0, "fastest particle {peak} m/s");
+    assert!(end < 1.0, "still moving at {end} m/s after 3 s");
+    assert!(error < 0.01, "density error {error} after 3 s");
+    let (peak_at_once, end_at_once, _) = run("10");
+    assert!(
+        peak_at_once > 3.0 * peak && end_at_once > 10.0 * end,
+        "corrected at once: {peak_at_once} m/s, {end_at_once} m/s after 3 s"
+    );
+}
+
 /// The neighbour list kept over several steps (`verlet`) must still hold every
 /// pair closer than h: on each step that reuses it, every density, from the
 /// list, equals the brute-force sum over all particle pairs and wall particles

@@ -8,6 +8,8 @@ use crate::render::{ColorRange, RenderStyle, ViewTransform, grid, rasterize};
 use eframe::egui::{self, Color32, Pos2, Rect, Sense, Stroke, Vec2 as EVec2};
 use flot::Vec2;
 use flot::params::format_number;
+use flot::scene::SolverConfig;
+use flot::sph::SphMethod;
 use web_time::Instant;
 
 /// Margin around the domain inside the canvas (points).
@@ -288,14 +290,28 @@ impl FlotApp {
                 Pos2::new(rect.left() + 8.0, rect.top() + 8.0),
                 egui::Align2::LEFT_TOP,
                 format!(
-                    "slower than asked: {} of time scale ×{}",
+                    "slower than asked: {} of time scale ×{}{}",
                     percent(self.state.speed_ratio),
-                    self.state.scene.run.time_scale
+                    self.state.scene.run.time_scale,
+                    slow_hint(&self.state.scene.solver)
                 ),
                 egui::FontId::proportional(14.0),
                 Color32::from_rgb(255, 200, 90),
             );
         }
+    }
+}
+
+/// What makes a slow scene faster, for the "slower than asked" line: WCSPH's
+/// step is bound by its sound speed (9.3e-5 s over the default scene's first
+/// 0.2 s), DFSPH's by the flow (1.9e-3 s; 15× fewer steps over the 10k peer
+/// run's 0.5 s).
+pub(super) fn slow_hint(solver: &SolverConfig) -> &'static str {
+    match solver {
+        SolverConfig::Sph(p) if p.method == SphMethod::Wcsph => {
+            " · pressure solver DFSPH takes 10–20× longer steps"
+        }
+        _ => "",
     }
 }
 

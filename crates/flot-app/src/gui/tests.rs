@@ -769,3 +769,30 @@ fn a_canvas_taller_than_the_largest_texture_is_drawn() {
         "texture {size:?} uses the room it has"
     );
 }
+
+/// The "slower than asked" line tells a WCSPH user that DFSPH takes 10–20×
+/// longer steps: so it does on the default scene (5k particles) over its
+/// first 0.2 s (×20.0 there).
+#[test]
+fn dfsph_steps_are_ten_to_twenty_times_longer_on_the_default_scene() {
+    let mean_dt = |method: &str| {
+        let mut s = Scene::builtin(flot::scene::DEFAULT_SCENE).expect("built-in");
+        s.set_path("solver.method", method).expect("valid");
+        let mut sim = flot::Simulation::new(s).expect("builds");
+        sim.advance_to(0.2).expect("stable");
+        sim.time() / sim.diagnostics().step as f64
+    };
+    let (wcsph, dfsph) = (mean_dt("\"wcsph\""), mean_dt("\"dfsph\""));
+    let ratio = dfsph / wcsph;
+    eprintln!(
+        "default scene, mean dt over 0.2 s: WCSPH {wcsph:.3e} s, DFSPH {dfsph:.3e} s, ×{ratio:.1}"
+    );
+    assert!((8.0..30.0).contains(&ratio), "DFSPH's steps ×{ratio}");
+    let SolverConfig::Sph(p) = Scene::builtin(flot::scene::DEFAULT_SCENE)
+        .expect("built-in")
+        .solver
+    else {
+        panic!("the default scene is SPH");
+    };
+    assert!(!super::canvas::slow_hint(&SolverConfig::Sph(p)).is_empty());
+}

@@ -35,6 +35,8 @@ pub struct Settings {
     pub show_panel: bool,
     /// Whether the plots are shown.
     pub show_plots: bool,
+    /// Kinetic energy and density error on a logarithmic axis.
+    pub log_plots: bool,
     /// Mouse tool radius as a fraction of the box's larger side.
     pub tool_radius: f32,
     /// Mouse tool peak acceleration (m/s²).
@@ -56,6 +58,7 @@ impl Default for Settings {
             radius_factor: 0.6,
             show_panel: true,
             show_plots: true,
+            log_plots: false,
             tool_radius: 0.06,
             tool_strength: 60.0,
             save_path: "scene.toml".to_string(),

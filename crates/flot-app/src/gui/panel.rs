@@ -144,11 +144,16 @@ impl FlotApp {
             ui.label(egui::RichText::new(&self.state.scene.description).small());
         }
         ui.horizontal(|ui| {
-            let edit = ui.add(
-                egui::TextEdit::singleline(&mut self.open_text)
-                    .hint_text(OPEN_HINT)
-                    .desired_width(200.0),
-            );
+            let edit = ui
+                .add(
+                    egui::TextEdit::singleline(&mut self.open_text)
+                        .hint_text(OPEN_HINT)
+                        .desired_width(200.0),
+                )
+                .on_hover_text(
+                    "Enter or Open starts it. At a launch without a scene, the window starts \
+                 the default one and this field holds the last session's scene.",
+                );
             let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
             if ui.button("Open").clicked() || enter {
                 pick = Some(self.open_text.clone());
@@ -310,6 +315,11 @@ impl FlotApp {
                     .text("disc radius / Δx"),
             );
         }
+        ui.checkbox(&mut self.settings.log_plots, "log scale in plots")
+            .on_hover_text(
+                "Kinetic energy and density error on a logarithmic axis, so that a violent \
+                 start does not flatten the rest of the run (values ≤ 0 are left out).",
+            );
     }
 
     fn parameter_section(&mut self, ui: &mut egui::Ui) {

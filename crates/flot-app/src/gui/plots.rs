@@ -4,7 +4,8 @@
 use super::app::FlotApp;
 use super::validation::{Overlay, centrelines};
 use eframe::egui;
-use egui_plot::{Corner, Legend, Line, MarkerShape, Plot, Points};
+use egui_plot::{Corner, GridInput, GridMark, Legend, Line, MarkerShape, Plot, Points};
+use flot::params::format_number;
 
 impl FlotApp {
     pub(super) fn plots(&mut self, ui: &mut egui::Ui) {
@@ -41,13 +42,42 @@ impl FlotApp {
                 .filled(false)
                 .color(marker)
         };
+        // A violent start (the seed's random scene: 2e9 J/m at t = 0, 1e3 a
+        // second later) flattens a linear axis; on the log axis the plot holds
+        // log10 of the values and its ticks and hover read them back.
+        let log = self.settings.log_plots;
+        let history_plot =
+            |ui: &mut egui::Ui, id: &str, y: &str, name: &str, points: Vec<[f64; 2]>| {
+                let plot = plot(id, "t [s]", y);
+                if log {
+                    plot.y_grid_spacer(decade_marks)
+                        .y_axis_formatter(|mark, _| log_tick(mark.value))
+                        .label_formatter(|hover| {
+                            let (egui_plot::HoverPosition::NearDataPoint { position, .. }
+                            | egui_plot::HoverPosition::Elsewhere { position }) = hover;
+                            Some(format!(
+                                "t = {} s\n{}",
+                                format_number(position.x, 4),
+                                format_number(10f64.powf(position.y), 3)
+                            ))
+                        })
+                        .show(ui, |p| {
+                            p.line(Line::new(name.to_owned(), log_points(&points)))
+                        });
+                } else {
+                    plot.include_y(0.0)
+                        .show(ui, |p| p.line(Line::new(name.to_owned(), points)));
+                }
+            };
         ui.horizontal(|ui| {
-            plot("kinetic_energy", "t [s]", "kinetic energy [J/m]")
-                .include_y(0.0)
-                .show(ui, |p| p.line(Line::new("kinetic energy", ke)));
-            plot("density_error", "t [s]", "max ρ/ρ₀ − 1 [%]")
-                .include_y(0.0)
-                .show(ui, |p| p.line(Line::new("max ρ/ρ₀ − 1", err)));
+            history_plot(
+                ui,
+                "kinetic_energy",
+                "kinetic energy [J/m]",
+                "kinetic energy",
+                ke,
+            );
+            history_plot(ui, "density_error", "max ρ/ρ₀ − 1 [%]", "max ρ/ρ₀ − 1", err);
             match &self.state.overlay {
                 None => {}
                 Some(Overlay::DamBreak {
@@ -93,4 +123,62 @@ impl FlotApp {
             }
         });
     }
+}
+
+/// (t, y) as (t, log10 y) for a log axis; values ≤ 0 (and non-finite ones)
+/// have no logarithm and are left out.
+pub(super) fn log_points(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    points
+        .iter()
+        .filter(|[_, y]| *y > 0.0 && y.is_finite())
+        .map(|&[t, y]| [t, y.log10()])
+        .collect()
+}
+
+/// The label of a log axis's mark at log10 value `log_value`: plain from 0.01
+/// to 1000, one digit and a power of ten beyond (1e5, 2e-4), so that a column
+/// of decades reads alike.
+pub(super) fn log_tick(log_value: f64) -> String {
+    let v = 10f64.powf(log_value);
+    if (1e-2..1e4).contains(&v) {
+        format_number(v, 2)
+    } else {
+        format!("{v:.0e}")
+    }
+}
+
+/// Grid marks of a log10 axis: each decade, and 2× and 5× within it while
+/// fewer than four decades show (the plain spacer would mark log10 values
+/// such as 0.5, that is 3.16). A decade's step size is the largest of 1, 2,
+/// 5, 10, … that divides its exponent: egui_plot labels a mark only where
+/// its step spans 20 points, so over many decades 10⁰, 10⁵, 10¹⁰ keep their
+/// labels while the others stay bare lines.
+pub(super) fn decade_marks(input: GridInput) -> Vec<GridMark> {
+    let (lo, hi) = input.bounds;
+    if !(lo.is_finite() && hi.is_finite()) || hi - lo > 600.0 {
+        return Vec::new();
+    }
+    let fine = hi - lo < 4.0;
+    let mut marks = Vec::new();
+    for k in (lo.floor() as i32)..=(hi.ceil() as i32) {
+        let step_size = [100, 50, 20, 10, 5, 2]
+            .into_iter()
+            .find(|d| k % d == 0)
+            .map_or(1.0, f64::from);
+        let k = f64::from(k);
+        marks.push(GridMark {
+            value: k,
+            step_size,
+        });
+        if fine {
+            for m in [2f64, 5.0] {
+                marks.push(GridMark {
+                    value: k + m.log10(),
+                    step_size: 0.1,
+                });
+            }
+        }
+    }
+    marks.retain(|m| (lo..=hi).contains(&m.value));
+    marks
 }

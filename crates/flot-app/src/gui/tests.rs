@@ -796,3 +796,69 @@ fn dfsph_steps_are_ten_to_twenty_times_longer_on_the_default_scene() {
     };
     assert!(!super::canvas::slow_hint(&SolverConfig::Sph(p)).is_empty());
 }
+
+/// The plots' log scale: values ≤ 0 and non-finite ones are left out, the
+/// rest plotted as log10; the axis marks each decade, and 2× and 5× within
+/// it while fewer than four decades show, all inside the visible range, with
+/// the larger step sizes on every second, fifth and tenth decade that keep
+/// some labels when the decades are close.
+#[test]
+fn log_plots_leave_out_what_has_no_logarithm_and_mark_decades() {
+    use super::plots::{decade_marks, log_points, log_tick};
+    let points = log_points(&[
+        [0.0, 0.0],
+        [0.1, 2e9],
+        [0.2, -1.0],
+        [0.3, f64::NAN],
+        [0.4, 1e3],
+    ]);
+    assert_eq!(points.len(), 2, "{points:?}");
+    assert!((points[0][1] - 2e9f64.log10()).abs() < 1e-12 && (points[1][1] - 3.0).abs() < 1e-12);
+    let marks = |lo, hi| {
+        decade_marks(egui_plot::GridInput {
+            bounds: (lo, hi),
+            base_step_size: 0.01,
+        })
+    };
+    let few = marks(-1.3, 1.5);
+    let decades: Vec<f64> = few
+        .iter()
+        .filter(|m| m.step_size >= 1.0)
+        .map(|m| m.value)
+        .collect();
+    assert_eq!(decades, [-1.0, 0.0, 1.0]);
+    // 0.2, 0.5, 2, 5, 20: 1.301 is in, 1.699 and -1.301 are not.
+    assert_eq!(few.len(), 8, "{few:?}");
+    assert!(few.iter().all(|m| (-1.3..=1.5).contains(&m.value)));
+    let many = marks(-3.0, 9.0);
+    assert_eq!(many.len(), 13, "decades only over twelve decades");
+    // Their step sizes let egui_plot label every fifth decade where single
+    // decades are too close for a label.
+    let step = |v: f64| many.iter().find(|m| m.value == v).map(|m| m.step_size);
+    assert_eq!(
+        (step(0.0), step(5.0), step(4.0), step(3.0)),
+        (Some(100.0), Some(5.0), Some(2.0), Some(1.0))
+    );
+    let ticks: Vec<String> = [-3.0, -2.0, 2f64.log10() - 1.0, 3.0, 4.0, 5f64.log10() + 8.0]
+        .into_iter()
+        .map(log_tick)
+        .collect();
+    assert_eq!(ticks, ["1e-3", "0.01", "0.2", "1000", "1e4", "5e8"]);
+    // The window draws them: the seed's random scene, whose start reaches
+    // 2e9 J/m, with the plots on a log axis.
+    let mut s = Scene::builtin("random").expect("built-in");
+    s.set_path("solver.method", "\"dfsph\"").expect("valid");
+    let state = AppState::new(s, "random").expect("valid");
+    let mut app = FlotApp::new(state, Settings::default());
+    app.fixed_dt = Some(1.0 / 60.0);
+    app.settings.log_plots = true;
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1200.0, 800.0))
+        .with_accessibility_check(false)
+        .build_ui_state(|ui, app: &mut FlotApp| app.show(ui), app);
+    for _ in 0..10 {
+        h.step();
+    }
+    assert!(h.state().state.history.len() > 5, "the plots have data");
+    assert!(h.state().state.failure.is_none());
+}

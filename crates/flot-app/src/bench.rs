@@ -83,6 +83,8 @@ struct Report {
     /// for solvers that rebuild their neighbours every step).
     neighbour_list_builds: Option<u64>,
     phases: Vec<(String, f64)>,
+    /// Peak resident set of the process (MiB, Linux, the binary included):
+    /// with `--repeat`, over all the runs.
     peak_rss_mib: Option<f64>,
     /// Resident memory gained over the timed steps (KiB, Linux).
     rss_growth_kib: Option<f64>,
@@ -355,8 +357,15 @@ fn print_report(args: &BenchArgs, report: &Report) -> Result<()> {
             report.simulated_seconds_per_wall_second, report.mean_dt
         );
         if let Some(m) = report.peak_rss_mib {
+            // The process's high-water mark: with repeats it also holds what
+            // glibc's malloc kept on its heap of the earlier runs' buffers
+            // (README, Performance).
+            let over = match report.repeats.len() {
+                0 | 1 => String::new(),
+                n => format!(", the process's peak over the {n} runs"),
+            };
             println!(
-                "peak memory     {:.1} MiB ({:.0} B per particle incl. binary)",
+                "peak memory     {:.1} MiB ({:.0} B per particle incl. binary{over})",
                 m,
                 m * 1048576.0 / report.particles as f64
             );
@@ -388,6 +397,8 @@ struct GridReport {
     max_relative_divergence: f64,
     final_max_divergence: f64,
     phases: Vec<(String, f64)>,
+    /// Peak resident set of the process (MiB, Linux, the binary included):
+    /// with `--repeat`, over all the runs.
     peak_rss_mib: Option<f64>,
     /// Resident memory gained over the timed steps (KiB, Linux).
     rss_growth_kib: Option<f64>,

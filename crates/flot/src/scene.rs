@@ -755,6 +755,47 @@ fn coerce(old: &toml::Value, new: toml::Value) -> toml::Value {
     }
 }
 
+/// The scene at `s` times its size under Froude similarity (for the tests of
+/// unit consistency): lengths × s, times and velocities × √s, kinematic
+/// viscosity × s^1.5, rates × 1/√s; the SPH sound speed resolved again from
+/// the scaled column. Gravity, densities and the dimensionless numbers stay.
+#[cfg(test)]
+pub(crate) fn froude_scaled(scene: &Scene, s: f32) -> Scene {
+    let (len, time) = (|x: &mut f32| *x *= s, |x: &mut f32| *x *= s.sqrt());
+    let speed = |v: &mut [f32; 2]| v.iter_mut().for_each(|x| *x *= s.sqrt());
+    let mut out = scene.clone();
+    len(&mut out.domain.width);
+    len(&mut out.domain.height);
+    for b in &mut out.blocks {
+        [&mut b.x, &mut b.y, &mut b.width, &mut b.height]
+            .into_iter()
+            .for_each(len);
+        b.spacing.as_mut().map(len);
+        speed(&mut b.velocity);
+    }
+    match &mut out.solver {
+        SolverConfig::Sph(p) => {
+            len(&mut p.spacing);
+            time(&mut p.max_dt);
+            p.fixed_dt.as_mut().map(time);
+            time(&mut p.gravity_ramp);
+            p.viscosity *= s.powf(1.5);
+            // A loaded scene holds its sound speed resolved, 10·√(2gH) for
+            // its own size, as it holds the stiffness of a set k.
+            p.sound_speed = None;
+            p.pressure_coefficient.as_mut().map(len);
+        }
+        SolverConfig::Flip(p) => {
+            time(&mut p.max_dt);
+            p.fixed_dt.as_mut().map(time);
+            p.drift_compensation /= s.sqrt();
+            assert!(p.obstacles.is_empty(), "obstacles are not scaled");
+        }
+        SolverConfig::Grid(_) => unimplemented!("the grid solver's scenes have no gravity scale"),
+    }
+    out.checked().expect("a scaled valid scene is valid")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

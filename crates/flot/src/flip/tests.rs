@@ -436,3 +436,21 @@ fn cpu_seconds() -> f64 {
         .collect();
     (t[0] + t[1]) / 100.0
 }
+
+/// Froude similarity (see `sph::tests::dam_break_obeys_froude_similarity`):
+/// the FLIP dam break at half size, every dimensional parameter scaled, gives
+/// the same front Z(T): 5e-7 apart in 41 steps each. With the drift
+/// compensation (a rate, 1/s) left unscaled, 2.0e-3.
+#[test]
+fn dam_break_obeys_froude_similarity() {
+    let base = scene("dam-break-flip", &[("solver.resolution", "50")]);
+    let run = |s: f32| {
+        let scene = crate::scene::froude_scaled(&base, s);
+        crate::validation::dam_break::measure(
+            crate::sim::Simulation::new(scene).expect("builds"),
+            String::new(),
+        )
+        .expect("stable")
+    };
+    crate::validation::dam_break::assert_similar("flip", &run(1.0), &run(0.5), 1e-5);
+}

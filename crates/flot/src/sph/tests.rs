@@ -892,3 +892,30 @@ fn the_start_shows_its_hydrostatic_pressure_before_any_step() {
         d.max_density_error
     );
 }
+
+/// Froude similarity, the check of unit consistency: the dam break at half
+/// size, with every dimensional parameter scaled as a gravity-driven flow
+/// requires ([`crate::scene::froude_scaled`]), must give the same
+/// nondimensional front Z(T) in the same number of steps. A constant with
+/// units hidden in a solver (an absolute length, speed or time) breaks it:
+/// with the sound speed left at the full size's, the half-size WCSPH run took
+/// 4 085 steps instead of 2 945 and its front moved by 1.7%.
+#[test]
+fn dam_break_obeys_froude_similarity() {
+    let run = |method: &str, s: f32| {
+        let mut scene = Scene::builtin("dam-break").expect("built-in");
+        scene.set_path("solver.method", method).expect("valid");
+        scene.set_path("solver.spacing", "0.04").expect("valid");
+        let scene = crate::scene::froude_scaled(&scene, s);
+        crate::validation::dam_break::measure(
+            Simulation::new(scene).expect("builds"),
+            String::new(),
+        )
+        .expect("stable")
+    };
+    // Measured: 1.2e-5 (WCSPH, 2 945 steps each) and 3.0e-4 (DFSPH, 227).
+    for (method, tolerance) in [("\"wcsph\"", 1e-4), ("\"dfsph\"", 2e-3)] {
+        let (full, half) = (run(method, 1.0), run(method, 0.5));
+        crate::validation::dam_break::assert_similar(method, &full, &half, tolerance);
+    }
+}

@@ -39,7 +39,8 @@ pub(crate) struct Run {
     label: String,
     /// Solver steps taken.
     pub(crate) steps: u64,
-    front: Vec<[f64; 2]>,
+    /// (T, Z) at the reference instants.
+    pub(crate) front: Vec<[f64; 2]>,
     column: Vec<[f64; 2]>,
     /// Surge front, max relative error.
     pub(crate) front_error: f64,
@@ -50,6 +51,34 @@ pub(crate) struct Run {
     pub(crate) mean_density_error: f64,
     /// The largest single particle's, at the same instants.
     pub(crate) max_density_error: f64,
+}
+
+/// For the tests of Froude similarity: two runs of one dam break at two
+/// sizes have the same front Z(T) within `tolerance` (relative) and steps
+/// within 1%.
+#[cfg(test)]
+pub(crate) fn assert_similar(what: &str, full: &Run, scaled: &Run, tolerance: f64) {
+    let gap = full
+        .front
+        .iter()
+        .zip(&scaled.front)
+        .map(|(a, b)| ((a[1] - b[1]) / a[1]).abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "{what}: steps {} / {}, front Z(T) largest relative gap {gap:.2e}",
+        full.steps, scaled.steps
+    );
+    assert!(full.front.len() > 5 && full.front.len() == scaled.front.len());
+    assert!(
+        gap < tolerance,
+        "{what}: Z(T) differs by {gap} between sizes"
+    );
+    assert!(
+        full.steps.abs_diff(scaled.steps) * 100 <= full.steps,
+        "{what}: {} against {} steps",
+        full.steps,
+        scaled.steps
+    );
 }
 
 /// Runs `sim` through the reference times, measuring Z(T) and H(τ).

@@ -598,6 +598,30 @@ impl Scene {
             .fold(0.0, f32::max)
     }
 
+    /// After an edit of `before` into `self`: a value that `before` had
+    /// derived automatically, and that the edit left as it was, is derived
+    /// again from the edited scene. So far the SPH sound speed, 10·√(2gH):
+    /// `--set blocks.0.height=2.8` on the dam break raises it from 62.6 to
+    /// 74.1 m/s, as a scene file with that column gets, instead of keeping
+    /// the 2 m column's (a Mach number 18% higher, a density error 40%
+    /// larger). A sound speed set by the user, or k, is kept.
+    pub fn refresh_automatic(&mut self, before: &Scene) {
+        if let (SolverConfig::Sph(old), SolverConfig::Sph(new)) = (&before.solver, &mut self.solver)
+        {
+            let auto = SphParams::automatic_sound_speed(
+                Vec2::from(before.gravity).length(),
+                before.fluid_height(),
+            );
+            if old.pressure_coefficient.is_none()
+                && new.pressure_coefficient.is_none()
+                && old.sound_speed == Some(auto)
+                && new.sound_speed == old.sound_speed
+            {
+                new.sound_speed = None;
+            }
+        }
+    }
+
     fn resolve(&mut self) {
         let g = Vec2::from(self.gravity).length();
         let h = self.fluid_height();
@@ -719,7 +743,7 @@ impl Scene {
                 };
             }
         }
-        let scene: Scene = root.try_into().map_err(|e: toml::de::Error| {
+        let mut scene: Scene = root.try_into().map_err(|e: toml::de::Error| {
             // The solver's errors name their field and range already.
             let message = e.message();
             let message = message
@@ -735,6 +759,7 @@ impl Scene {
                 None => SceneError::invalid(path, message),
             }
         })?;
+        scene.refresh_automatic(self);
         *self = scene.checked()?;
         Ok(())
     }
@@ -757,8 +782,9 @@ fn coerce(old: &toml::Value, new: toml::Value) -> toml::Value {
 
 /// The scene at `s` times its size under Froude similarity (for the tests of
 /// unit consistency): lengths × s, times and velocities × √s, kinematic
-/// viscosity × s^1.5, rates × 1/√s; the SPH sound speed resolved again from
-/// the scaled column. Gravity, densities and the dimensionless numbers stay.
+/// viscosity × s^1.5, rates × 1/√s, the Tait k (a pressure) × s; an
+/// automatic sound speed derived again from the scaled column. Gravity,
+/// densities and the dimensionless numbers stay.
 #[cfg(test)]
 pub(crate) fn froude_scaled(scene: &Scene, s: f32) -> Scene {
     let (len, time) = (|x: &mut f32| *x *= s, |x: &mut f32| *x *= s.sqrt());
@@ -780,9 +806,6 @@ pub(crate) fn froude_scaled(scene: &Scene, s: f32) -> Scene {
             p.fixed_dt.as_mut().map(time);
             time(&mut p.gravity_ramp);
             p.viscosity *= s.powf(1.5);
-            // A loaded scene holds its sound speed resolved, 10·√(2gH) for
-            // its own size, as it holds the stiffness of a set k.
-            p.sound_speed = None;
             p.pressure_coefficient.as_mut().map(len);
         }
         SolverConfig::Flip(p) => {
@@ -793,12 +816,37 @@ pub(crate) fn froude_scaled(scene: &Scene, s: f32) -> Scene {
         }
         SolverConfig::Grid(_) => unimplemented!("the grid solver's scenes have no gravity scale"),
     }
+    // The sound speed, 10·√(2gH), derived again for the scaled column.
+    out.refresh_automatic(scene);
     out.checked().expect("a scaled valid scene is valid")
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An automatic sound speed follows `set_path` edits of the column and of
+    /// gravity; one the user set does not.
+    #[test]
+    fn automatic_sound_speed_follows_the_column_and_gravity() {
+        let c = |s: &Scene| match &s.solver {
+            SolverConfig::Sph(p) => p.sound_speed.expect("resolved"),
+            _ => unreachable!("an SPH scene"),
+        };
+        let auto = |g: f32, h: f32| SphParams::automatic_sound_speed(g, h);
+        let mut s = Scene::builtin("dam-break").expect("built-in");
+        assert_eq!(c(&s), auto(9.81, 2.0));
+        s.set_path("blocks.0.height", "2.8").expect("valid");
+        assert_eq!(c(&s), auto(9.81, 2.8));
+        assert!((c(&s) - 74.12).abs() < 0.01, "{}", c(&s));
+        s.set_path("gravity", "[0.0, -20.0]").expect("valid");
+        assert_eq!(c(&s), auto(20.0, 2.8));
+        // Set by the user: kept through the same edits.
+        s.set_path("solver.sound_speed", "50").expect("valid");
+        s.set_path("blocks.0.height", "1.5").expect("valid");
+        s.set_path("gravity", "[0.0, -9.81]").expect("valid");
+        assert_eq!(c(&s), 50.0);
+    }
 
     #[test]
     fn builtins_parse_and_round_trip() {

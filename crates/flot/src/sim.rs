@@ -205,7 +205,11 @@ impl Simulation {
     }
 
     /// Replaces the scene: parameter changes apply live when the solver
-    /// allows it, otherwise the simulation restarts. Returns whether it restarted.
+    /// allows it, otherwise the simulation restarts. Returns whether it
+    /// restarted. Unlike [`Scene::set_path`], a live edit leaves the other
+    /// values as they are: the app's gravity field does not move its sound
+    /// speed slider (at g = 0 the automatic value would drop to 1 m/s under a
+    /// mouse tool of 60 m/s²).
     pub fn set_scene(&mut self, scene: Scene) -> Result<bool, SceneError> {
         let scene = scene.checked()?;
         let same_kind =

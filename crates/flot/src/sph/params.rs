@@ -79,7 +79,10 @@ pub struct SphParams {
     /// Rest density ρ₀ (kg/m³), 1 ..= 1e5. Default 1000.
     pub rest_density: f32,
     /// Numerical sound speed c (m/s), 1e-4 ..= 1e4; Tait B = ρ₀c²/γ.
-    /// Default: 10·√(2gH), H the highest fluid block top (Monaghan 1994).
+    /// Default: 10·√(2gH), H the highest fluid block top (Monaghan 1994),
+    /// written into the scene when it is loaded; while it is still that value
+    /// it follows later `--set` edits of gravity and of the blocks
+    /// ([`crate::scene::Scene::set_path`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sound_speed: Option<f32>,
     /// The seed's "pressure coefficient" k (Pa), 1e-3 ..= 1e12: when set, B = k
@@ -514,14 +517,20 @@ impl SphParams {
     }
 
     /// Fills the sound speed: derived from k = pressure_coefficient when that is
-    /// set (k wins), else 10·√(2gH) when unset (at least 1 m/s).
+    /// set (k wins), else [`SphParams::automatic_sound_speed`] when unset.
     pub fn resolve(&mut self, gravity: f32, fluid_height: f32) {
         if let Some(k) = self.pressure_coefficient {
             self.sound_speed = Some((self.gamma * k / self.rest_density).sqrt());
         } else if self.sound_speed.is_none() {
-            let c = 10.0 * (2.0 * gravity * fluid_height).sqrt();
-            self.sound_speed = Some(c.max(1.0));
+            self.sound_speed = Some(Self::automatic_sound_speed(gravity, fluid_height));
         }
+    }
+
+    /// The default sound speed, 10·√(2gH) (m/s, at least 1): ten times the
+    /// speed of a fall from the fluid's top (Monaghan 1994), for a density
+    /// error of about 1%.
+    pub fn automatic_sound_speed(gravity: f32, fluid_height: f32) -> f32 {
+        (10.0 * (2.0 * gravity * fluid_height).sqrt()).max(1.0)
     }
 
     /// Tait stiffness B (Pa).

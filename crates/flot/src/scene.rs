@@ -814,7 +814,9 @@ pub(crate) fn froude_scaled(scene: &Scene, s: f32) -> Scene {
             p.drift_compensation /= s.sqrt();
             assert!(p.obstacles.is_empty(), "obstacles are not scaled");
         }
-        SolverConfig::Grid(_) => unimplemented!("the grid solver's scenes have no gravity scale"),
+        SolverConfig::Grid(_) => {
+            panic!("Froude scaling is for free-surface flows; grid scenes are set by Re")
+        }
     }
     // The sound speed, 10·√(2gH), derived again for the scaled column.
     out.refresh_automatic(scene);

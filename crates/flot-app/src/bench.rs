@@ -397,8 +397,7 @@ struct GridReport {
     max_relative_divergence: f64,
     final_max_divergence: f64,
     phases: Vec<(String, f64)>,
-    /// Peak resident set of the process (MiB, Linux, the binary included):
-    /// with `--repeat`, over all the runs.
+    /// Peak resident set of the process (MiB, Linux, the binary included).
     peak_rss_mib: Option<f64>,
     /// Resident memory gained over the timed steps (KiB, Linux).
     rss_growth_kib: Option<f64>,

@@ -607,26 +607,24 @@ impl Scene {
     /// larger). A sound speed set by the user, or k, is kept.
     pub fn refresh_automatic(&mut self, before: &Scene) {
         if let (SolverConfig::Sph(old), SolverConfig::Sph(new)) = (&before.solver, &mut self.solver)
+            && old.pressure_coefficient.is_none()
+            && new.pressure_coefficient.is_none()
+            && old.sound_speed == Some(before.automatic_sound_speed())
+            && new.sound_speed == old.sound_speed
         {
-            let auto = SphParams::automatic_sound_speed(
-                Vec2::from(before.gravity).length(),
-                before.fluid_height(),
-            );
-            if old.pressure_coefficient.is_none()
-                && new.pressure_coefficient.is_none()
-                && old.sound_speed == Some(auto)
-                && new.sound_speed == old.sound_speed
-            {
-                new.sound_speed = None;
-            }
+            new.sound_speed = None;
         }
     }
 
+    /// The SPH sound speed this scene's gravity and column give by default.
+    fn automatic_sound_speed(&self) -> f32 {
+        SphParams::automatic_sound_speed(Vec2::from(self.gravity).length(), self.fluid_height())
+    }
+
     fn resolve(&mut self) {
-        let g = Vec2::from(self.gravity).length();
-        let h = self.fluid_height();
+        let automatic = self.automatic_sound_speed();
         match &mut self.solver {
-            SolverConfig::Sph(p) => p.resolve(g, h),
+            SolverConfig::Sph(p) => p.resolve(automatic),
             SolverConfig::Grid(p) => p.resolve(&self.domain),
             SolverConfig::Flip(_) => {}
         }
@@ -796,21 +794,22 @@ pub(crate) fn froude_scaled(scene: &Scene, s: f32) -> Scene {
         [&mut b.x, &mut b.y, &mut b.width, &mut b.height]
             .into_iter()
             .for_each(len);
-        b.spacing.as_mut().map(len);
+        b.spacing.iter_mut().for_each(len);
         speed(&mut b.velocity);
     }
     match &mut out.solver {
         SolverConfig::Sph(p) => {
             len(&mut p.spacing);
             time(&mut p.max_dt);
-            p.fixed_dt.as_mut().map(time);
             time(&mut p.gravity_ramp);
+            p.fixed_dt.iter_mut().for_each(time);
             p.viscosity *= s.powf(1.5);
-            p.pressure_coefficient.as_mut().map(len);
+            // k is a pressure, ρgL.
+            p.pressure_coefficient.iter_mut().for_each(len);
         }
         SolverConfig::Flip(p) => {
             time(&mut p.max_dt);
-            p.fixed_dt.as_mut().map(time);
+            p.fixed_dt.iter_mut().for_each(time);
             p.drift_compensation /= s.sqrt();
             assert!(p.obstacles.is_empty(), "obstacles are not scaled");
         }

@@ -517,12 +517,13 @@ impl SphParams {
     }
 
     /// Fills the sound speed: derived from k = pressure_coefficient when that is
-    /// set (k wins), else [`SphParams::automatic_sound_speed`] when unset.
-    pub fn resolve(&mut self, gravity: f32, fluid_height: f32) {
+    /// set (k wins), else `automatic` ([`SphParams::automatic_sound_speed`] of
+    /// the scene) when unset.
+    pub fn resolve(&mut self, automatic: f32) {
         if let Some(k) = self.pressure_coefficient {
             self.sound_speed = Some((self.gamma * k / self.rest_density).sqrt());
         } else if self.sound_speed.is_none() {
-            self.sound_speed = Some(Self::automatic_sound_speed(gravity, fluid_height));
+            self.sound_speed = Some(automatic);
         }
     }
 

@@ -58,6 +58,8 @@ pub trait Lane:
     fn recip_estimate(self) -> Self;
     /// The hardware estimate of 1/√x (12 bits).
     fn rsqrt_estimate(self) -> Self;
+    /// √x, correctly rounded.
+    fn sqrt(self) -> Self;
     /// Bit `l` set where lane `l` of the mask is.
     fn bitmask(self) -> u32;
     /// Lanes 0, 1, …: the lane index as f32.
@@ -112,6 +114,10 @@ macro_rules! impl_lane {
             #[inline(always)]
             fn rsqrt_estimate(self) -> Self {
                 self.recip_sqrt()
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                <$t>::sqrt(self)
             }
             #[inline(always)]
             fn bitmask(self) -> u32 {

@@ -296,8 +296,13 @@ fn summation_density<K: Kernel>(
         let r2 = dx * dx + dy * dy;
         let h = k.support();
         let ok = valid & r2.lt(L::splat(h * h));
-        // r = r²/√r², finite at r = 0.
-        let r = r2 * rsqrt(r2.max(L::splat(f32::MIN_POSITIVE)));
+        // √r² by the hardware square root (correctly rounded), not r²·rsqrt(r²):
+        // the estimate and its Newton step were six dependent operations on the
+        // pass's critical path, and the pass is bound by that latency, not by its
+        // instruction count: density 6.0–6.2 → 4.3–4.4 ms per step at 100k, one
+        // thread, 2026-12-22 (the force pass, which needs 1/r as well, gained
+        // nothing from √ and a reciprocal).
+        let r = r2.sqrt();
         (ok.select(k.w_pack(r), L::ZERO), ok)
     }
     let kernel = |i: usize, base: usize, valid: Pack, o: &Lanes| {

@@ -47,8 +47,7 @@ use std::ops::Range;
 use verlet::{ListTerm, Record, VerletList, field};
 
 const PHASES: &[&str] = &[
-    "external forces",
-    "predict",
+    "external forces + predict",
     "neighbours",
     "density",
     "wall pressure",
@@ -142,8 +141,6 @@ pub struct SphSolver {
     // `density` is state, integrated in time, valid once `density_ready`.
     density: Vec<f32>,
     density_ready: bool,
-    /// Continuity density: Dρ/Dt of the step.
-    density_rate: Vec<f32>,
     pressure: Vec<f32>,
     /// Fluid pairs found by the last density pass (each unordered pair once).
     fluid_pairs: u64,
@@ -161,8 +158,9 @@ pub struct SphSolver {
     /// x*, v, m, then p/ρ² and 1/ρ in SIMD-friendly arrays, for the neighbour loops.
     lanes: Lanes,
     x_pred: Vec<Vec2>,
+    /// DFSPH: each particle's non-pressure acceleration (its step bound reads the largest).
     accel: Vec<Vec2>,
-    /// The force pass's sums, interleaved: ax, ay, Dρ/Dt (continuity), pad.
+    /// WCSPH: the force pass's sums, interleaved: ax, ay, Dρ/Dt (continuity), pad.
     accel_sums: Vec<[f32; 4]>,
     scratch_a: Vec<f32>,
     scratch_b: Vec<f32>,
@@ -750,7 +748,6 @@ impl SphSolver {
             step: 0,
             density: vec![params.rest_density; n],
             density_ready: false,
-            density_rate: Vec::new(),
             pressure: vec![0.0; n],
             fluid_pairs: 0,
             alpha: Vec::new(),
@@ -802,7 +799,7 @@ impl SphSolver {
         match self.params.method {
             SphMethod::Wcsph => {
                 self.x_pred.clone_from(&self.x);
-                self.neighbour_list(2);
+                self.neighbour_list(1, true);
                 with_kernel!(kind, h, |k| self.summation(&k));
                 self.pressure_from_density();
             }
@@ -892,9 +889,8 @@ impl SphSolver {
         let (dt, advance) = self.choose_dt(dt_limit);
         self.dt = dt;
         self.counters.begin_step();
-        self.external_forces(dt);
-        self.predict(dt);
-        self.neighbour_list(2);
+        let stale = self.external_forces_and_predict(dt);
+        self.neighbour_list(1, stale);
         // Continuity density starts from the summation, then is integrated,
         // and is re-initialised from it every `density_reinit` steps.
         let continuity = self.params.density_method == DensityMethod::Continuity;
@@ -911,9 +907,9 @@ impl SphSolver {
             }
             self.pressure_from_density();
             self.wall_pressure(&k);
-            self.accelerations(&k, 5, self.params.artificial_viscosity);
+            self.accelerations(&k, 4, self.params.artificial_viscosity);
         });
-        self.walls_and_checks(6, Some(dt))?;
+        self.walls_and_checks(5, Some(dt))?;
         self.density_ready = continuity;
         self.time += advance;
         self.step += 1;
@@ -951,49 +947,73 @@ impl SphSolver {
         });
     }
 
-    /// Step 2: predicted positions x* = x + v·dt (the seed's "PredictedPositions"),
-    /// wrapped into [0, width) when the domain is periodic in x.
-    fn predict(&mut self, dt: f32) {
-        let (x, v, xp) = (&self.x, &self.v, &mut self.x_pred);
+    /// Steps 1–2 of WCSPH in one pass over the particles: v ← v + dt (g +
+    /// interaction), the predicted positions x* = x + v·dt (the seed's
+    /// "PredictedPositions", wrapped into [0, width) when the domain is periodic
+    /// in x), and the records of x*, v and m that the list passes read, in the
+    /// particles' current order. Returns whether the neighbour list is stale:
+    /// some particle moved more than half the skin since its build (or it is
+    /// invalid). Four passes before (gravity, prediction, the stale test, the
+    /// records), which were 0.6 of the 2.4 ms outside the pair passes of a
+    /// one-thread step at 100k.
+    fn external_forces_and_predict(&mut self, dt: f32) -> bool {
+        let g = self.gravity_now();
         let width = self.periodic.as_ref().map(|_| self.domain.width);
-        self.counters.time(1, || {
-            xp.clear();
-            xp.par_extend(
-                x.par_iter()
-                    .zip(v.par_iter())
-                    .with_min_len(MIN_CHUNK)
-                    .map(|(&x, &v)| x + v * dt),
-            );
-            if let Some(w) = width {
-                xp.par_iter_mut()
-                    .with_min_len(MIN_CHUNK)
-                    .for_each(|p| *p = wrap_x(*p, w));
-            }
-        });
+        let half_skin = 0.5 * (self.grid.radius() - self.params.support_radius());
+        let limit = half_skin * half_skin;
+        let n = self.x.len();
+        let s = &mut *self;
+        s.x_pred.resize(n, Vec2::ZERO);
+        let (x, v, m, xp, forces) = (&s.x, &mut s.v, &s.mass, &mut s.x_pred, &s.forces);
+        let (rec, at) = s.verlet.records_and_build_positions(n);
+        let invalid = at.is_none();
+        s.counters.time(0, || {
+            let moved = v
+                .par_iter_mut()
+                .zip(xp.par_iter_mut())
+                .zip(rec.par_iter_mut())
+                .enumerate()
+                .with_min_len(MIN_CHUNK)
+                .map(|(i, ((vi, pi), r))| {
+                    let xi = x[i];
+                    let mut a = g;
+                    for f in forces {
+                        a += f.accel(xi, *vi);
+                    }
+                    *vi += a * dt;
+                    let mut p = xi + *vi * dt;
+                    if let Some(w) = width {
+                        p = wrap_x(p, w);
+                    }
+                    *pi = p;
+                    *r = [p.x, p.y, vi.x, vi.y, r[4], r[5], m[i], r[7]];
+                    at.is_some_and(|at| (p - at[i]).length_squared() > limit)
+                })
+                .reduce(|| false, |a, b| a | b);
+            moved || invalid || width.is_some()
+        })
     }
 
-    /// Step 3 (WCSPH): the neighbour list at x* ([`VerletList`]): when it is
-    /// stale, the cell sort and a new list; then the records of x*, v and m for
-    /// the passes, in the order of the last sort. (The lanes, which the list
-    /// build reads, are loaded by the sort; the passes read the records.)
-    fn neighbour_list(&mut self, phase: usize) {
-        let half_skin = 0.5 * (self.grid.radius() - self.params.support_radius());
-        if self.periodic.is_some() || self.verlet.stale(&self.x_pred, half_skin) {
-            self.sort_by_cell(phase);
-            let s = &mut *self;
-            s.counters.time(phase, || {
-                s.verlet.build(
-                    &s.grid,
-                    &s.bands,
-                    &s.lanes,
-                    &s.x_pred,
-                    &s.boundary,
-                    half_skin,
-                );
-            });
+    /// Step 3 (WCSPH): when the list is `stale`, the cell sort at x* and a new
+    /// neighbour list ([`VerletList`]), then the records again in the sorted
+    /// order. (The lanes, which the list build reads, are loaded by the sort;
+    /// the passes read the records.)
+    fn neighbour_list(&mut self, phase: usize, stale: bool) {
+        if !stale {
+            return;
         }
+        let half_skin = 0.5 * (self.grid.radius() - self.params.support_radius());
+        self.sort_by_cell(phase);
         let s = &mut *self;
         s.counters.time(phase, || {
+            s.verlet.build(
+                &s.grid,
+                &s.bands,
+                &s.lanes,
+                &s.x_pred,
+                &s.boundary,
+                half_skin,
+            );
             s.verlet.load_records(&s.x_pred, &s.v, &s.mass);
         });
     }
@@ -1045,7 +1065,7 @@ impl SphSolver {
     /// Each fluid pair is evaluated once, W being symmetric: ρᵢ += mⱼW, ρⱼ += mᵢW.
     fn summation<K: Kernel>(&mut self, k: &K) {
         let s = &mut *self;
-        let pairs = s.counters.time(3, || {
+        let pairs = s.counters.time(2, || {
             summation_density(
                 k,
                 &mut s.verlet,
@@ -1061,7 +1081,7 @@ impl SphSolver {
     /// Step 4, continued: the Tait pressure of the density ([`tait_pressure`]).
     fn pressure_from_density(&mut self) {
         let s = &mut *self;
-        s.counters.time(3, || {
+        s.counters.time(2, || {
             tait_pressure(
                 &s.params,
                 &s.density,
@@ -1119,7 +1139,7 @@ impl SphSolver {
             &mut bnd.lanes.vx[..nb],
             &mut bnd.lanes.vy[..nb],
         );
-        self.counters.time(4, || {
+        self.counters.time(3, || {
             bp.par_iter_mut()
                 .zip(brho.par_iter_mut())
                 .zip(bvx.par_iter_mut().zip(bvy.par_iter_mut()))
@@ -1240,16 +1260,12 @@ impl SphSolver {
             }
             (Vec2::new(total(ax), total(ay)), total(rate), hits)
         };
+        // [ax, ay, Dρ/Dt, 0] per particle, read by the integration
+        // (`walls_and_checks`) as they are.
         self.accel_sums.clear();
         self.accel_sums.resize(n, [0.0; 4]);
-        let rate = &mut self.density_rate;
-        rate.clear();
-        // The periodic pass below walks it along with the accelerations.
-        if continuity || per.is_some() {
-            rate.resize(n, 0.0);
-        }
         let bands = &self.bands;
-        let (sums, accel) = (&mut self.accel_sums, &mut self.accel);
+        let sums = &mut self.accel_sums;
         let pairs = self.counters.time(phase, || {
             let mut pairs = PairCount::default();
             if continuity {
@@ -1279,33 +1295,21 @@ impl SphSolver {
                     pairs.wall += hits;
                 }
             }
-            accel.clear();
-            accel.par_extend(
-                sums.par_iter()
-                    .with_min_len(MIN_CHUNK)
-                    .map(|e| Vec2::new(e[0], e[1])),
-            );
-            if continuity {
-                rate.par_iter_mut()
-                    .zip(sums.par_iter())
-                    .with_min_len(MIN_CHUNK)
-                    .for_each(|(r, e)| *r = e[2]);
-            }
             // Images across a periodic seam: one-sided, as walls, in their own pass.
             if let Some(per) = per {
-                let seam: u64 = accel
+                let seam: u64 = sums
                     .par_iter_mut()
-                    .zip(rate.par_iter_mut())
                     .enumerate()
                     .with_min_len(MIN_CHUNK)
-                    .map(|(i, (a, d))| {
+                    .map(|(i, e)| {
                         let xi = Vec2::new(verlet.rec[i][field::X], verlet.rec[i][field::Y]);
                         let Some(r) = per.ranges_near(xi) else {
                             return 0;
                         };
                         let (ai, di, hits) = one_sided(i, r, &per.lanes, true);
-                        *a += ai;
-                        *d += di;
+                        e[0] += ai.x;
+                        e[1] += ai.y;
+                        e[2] += di;
                         hits
                     })
                     .sum();
@@ -1329,21 +1333,33 @@ impl SphSolver {
     /// density, also ρ ← ρ + (Dρ/Dt)·dt.
     fn walls_and_checks(&mut self, phase: usize, integrate: Option<f32>) -> Result<(), SimError> {
         let rate_dt = integrate.filter(|_| self.params.density_method == DensityMethod::Continuity);
+        // WCSPH's acceleration and density rate are its force pass's sums, read
+        // where they are (copying them out was two more passes); DFSPH's (for
+        // its step bound) are its non-pressure accelerations.
+        let wcsph = self.params.method == SphMethod::Wcsph;
+        let (sums, accel) = (&self.accel_sums, &self.accel);
+        let motion = move |i: usize| {
+            if wcsph {
+                let e = sums[i];
+                (Vec2::new(e[0], e[1]), e[2])
+            } else {
+                (accel[i], 0.0)
+            }
+        };
         let lo = Vec2::splat(1e-4 * self.params.spacing);
         let hi = self.domain.max() - lo;
         // Periodic in x: integrate and wrap first (a separate pass keeps the loop
         // below as it is for other scenes), then clamp in y only.
         let (lo, hi, integrate) = match &self.periodic {
             Some(per) => {
-                let (v, a) = (&mut self.v, &self.accel);
                 self.x
                     .par_iter_mut()
-                    .zip(v.par_iter_mut())
-                    .zip(a.par_iter())
+                    .zip(self.v.par_iter_mut())
+                    .enumerate()
                     .with_min_len(MIN_CHUNK)
-                    .for_each(|((p, vi), &ai)| {
+                    .for_each(|(i, (p, vi))| {
                         if let Some(dt) = integrate {
-                            *vi += ai * dt;
+                            *vi += motion(i).0 * dt;
                             *p += *vi * dt;
                         }
                         *p = per.images.wrap(*p);
@@ -1359,8 +1375,7 @@ impl SphSolver {
         let damping = self.params.collision_damping;
         let rho0 = self.params.rest_density;
         let limit = self.params.max_density_ratio;
-        let (x, v, rho, acc) = (&mut self.x, &mut self.v, &mut self.density, &self.accel);
-        let rate = &self.density_rate;
+        let (x, v, rho) = (&mut self.x, &mut self.v, &mut self.density);
         let (step, time) = (self.step, self.time);
         let (vmax, amax, first_bad) = self.counters.time(phase, || {
             x.par_iter_mut()
@@ -1369,12 +1384,13 @@ impl SphSolver {
                 .enumerate()
                 .with_min_len(MIN_CHUNK)
                 .map(|(i, ((xi, vi), rho_i))| {
+                    let (acc, rate) = motion(i);
                     if let Some(dt) = integrate {
-                        *vi += acc[i] * dt;
+                        *vi += acc * dt;
                         *xi += *vi * dt;
                     }
                     if let Some(dt) = rate_dt {
-                        *rho_i += rate[i] * dt;
+                        *rho_i += rate * dt;
                     }
                     let ok =
                         xi.is_finite() & vi.is_finite() & (*rho_i > 0.0) & (*rho_i <= limit * rho0);
@@ -1393,7 +1409,7 @@ impl SphSolver {
                     }
                     // Squared: one root for the maximum, not two per particle.
                     let bad = if ok { u32::MAX } else { i as u32 };
-                    (vi.length_squared(), acc[i].length_squared(), bad)
+                    (vi.length_squared(), acc.length_squared(), bad)
                 })
                 .reduce(
                     || (0.0f32, 0.0f32, u32::MAX),

@@ -102,17 +102,12 @@ pub(super) trait ListTerm<const N: usize>: Sync {
 }
 
 impl VerletList {
-    /// Whether the lists must be rebuilt before a step at predicted positions
-    /// `x`: invalid, or some particle moved more than `half_skin` (m) since.
-    pub fn stale(&self, x: &[Vec2], half_skin: f32) -> bool {
-        if !self.valid || self.at.len() != x.len() {
-            return true;
-        }
-        let limit = half_skin * half_skin;
-        !x.par_iter()
-            .zip(self.at.par_iter())
-            .with_min_len(4 * MIN_CHUNK)
-            .all(|(&p, &q)| (p - q).length_squared() <= limit)
+    /// The records, sized for `n` particles, and the predicted positions at
+    /// the last build (None when the lists do not hold these particles).
+    pub fn records_and_build_positions(&mut self, n: usize) -> (&mut [Record], Option<&[Vec2]>) {
+        self.rec.resize(n, [0.0; 8]);
+        let at = (self.valid && self.at.len() == n).then_some(&self.at[..]);
+        (&mut self.rec, at)
     }
 
     /// Rebuilds the lists of the sorted particles in `fl` from the grid, with

@@ -953,9 +953,10 @@ impl SphSolver {
     /// in x), and the records of x*, v and m that the list passes read, in the
     /// particles' current order. Returns whether the neighbour list is stale:
     /// some particle moved more than half the skin since its build (or it is
-    /// invalid). Four passes before (gravity, prediction, the stale test, the
-    /// records), which were 0.6 of the 2.4 ms outside the pair passes of a
-    /// one-thread step at 100k.
+    /// invalid). These were four passes (gravity, prediction, the stale test,
+    /// the records): at 100k on one thread 0.53 ms, the one pass 0.50 ms, and
+    /// the integration at the end of the step (which reads x, v and ρ again)
+    /// went from 1.02 to 0.75 ms with it (2026-12-22, alternated runs).
     fn external_forces_and_predict(&mut self, dt: f32) -> bool {
         let g = self.gravity_now();
         let width = self.periodic.as_ref().map(|_| self.domain.width);

@@ -455,6 +455,9 @@ struct PairTerm<L> {
     v_dot_x: L,
     /// rᵢⱼ².
     r2: L,
+    /// The lanes that are pairs: valid, and r > 0 (a list's padding lane
+    /// pairs the particle with itself).
+    ok: L,
 }
 
 struct ForceTerm<'a, K> {
@@ -514,6 +517,7 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
                 g: widen(t.g),
                 v_dot_x: widen(t.v_dot_x),
                 r2: widen(t.r2),
+                ok: widen(t.ok),
             };
             return Some((t, near));
         }
@@ -581,6 +585,7 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
             g,
             v_dot_x,
             r2,
+            ok,
         }
     }
 }
@@ -654,7 +659,7 @@ impl<K: Kernel> ListTerm<3> for ContinuityTerm<'_, K> {
         let rate_i = mj * nb[field::INV_RHO] * (rho_i * flux + diff);
         let rate_j = mi * L::splat(me[field::INV_RHO]) * (rho_j * flux - diff);
         // No density pass counts the pairs in this mode: this one does.
-        let near = valid & t.r2.lt(L::splat(self.force.r2_max));
+        let near = t.ok & t.r2.lt(L::splat(self.force.r2_max));
         (
             [mj * t.sx, mj * t.sy, rate_i],
             [-(mi * t.sx), -(mi * t.sy), rate_j],

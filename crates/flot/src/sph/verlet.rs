@@ -230,9 +230,12 @@ impl VerletList {
         self.each_list(bands, [out], |[view], p| {
             let mut acc = [Half::ZERO; N];
             let mut count = 0;
-            for (c, j4) in p.js.chunks_exact(4).enumerate() {
-                let valid = Half::index().lt(Half::splat((p.len - 4 * c) as f32));
-                let (to_i, to_j, ok) = term.eval(&p.me, &self.rec, j4, valid);
+            // Every lane valid: a padding lane pairs the particle with itself,
+            // at r = 0, which the force terms leave out (and a mask per chunk
+            // was five instructions of its ~220).
+            let all = Half::index().lt(Half::splat(4.0));
+            for j4 in p.js.chunks_exact(4) {
+                let (to_i, to_j, ok) = term.eval(&p.me, &self.rec, j4, all);
                 for (a, t) in acc.iter_mut().zip(to_i) {
                     *a += t;
                 }

@@ -91,7 +91,9 @@ pub(super) trait ListTerm<const N: usize>: Sync {
     /// What the particle with record `me` receives and what each neighbour
     /// lane (records `rec[js[l]]`, see [`Lane::gather_records`]) receives, and
     /// the mask of the pairs to count (a constant zero where the caller does not need the
-    /// count: it then compiles away); `valid` marks the lanes that are real pairs.
+    /// count: it then compiles away); `valid` marks the lanes to evaluate
+    /// (all of them in [`VerletList::symmetric_pass_packed`], whose terms
+    /// leave out the padding lanes by their r = 0).
     fn eval<L: Lane>(
         &self,
         me: &Record,

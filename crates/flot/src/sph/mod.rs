@@ -762,7 +762,10 @@ impl SphSolver {
             warm: dfsph::WarmStart::default(),
             lanes: Lanes::default(),
             x_pred: Vec::with_capacity(n),
-            accel: vec![Vec2::ZERO; n],
+            accel: match params.method {
+                SphMethod::Wcsph => Vec::new(),
+                SphMethod::Dfsph => vec![Vec2::ZERO; n],
+            },
             accel_sums: Vec::new(),
             scratch_a: Vec::new(),
             scratch_b: Vec::new(),
@@ -965,8 +968,7 @@ impl SphSolver {
     fn external_forces_and_predict(&mut self, dt: f32) -> bool {
         let g = self.gravity_now();
         let width = self.periodic.as_ref().map(|_| self.domain.width);
-        let half_skin = 0.5 * (self.grid.radius() - self.params.support_radius());
-        let limit = half_skin * half_skin;
+        let limit = self.half_skin().powi(2);
         let n = self.x.len();
         let s = &mut *self;
         s.x_pred.resize(n, Vec2::ZERO);
@@ -1000,6 +1002,12 @@ impl SphSolver {
         })
     }
 
+    /// How far (m) a particle may move before the neighbour list misses a
+    /// pair: half its skin.
+    fn half_skin(&self) -> f32 {
+        0.5 * (self.grid.radius() - self.params.support_radius())
+    }
+
     /// Step 3 (WCSPH): when the list is `stale`, the cell sort at x* and a new
     /// neighbour list ([`VerletList`]), then the records again in the sorted
     /// order. (The lanes, which the list build reads, are loaded by the sort;
@@ -1008,7 +1016,7 @@ impl SphSolver {
         if !stale {
             return;
         }
-        let half_skin = 0.5 * (self.grid.radius() - self.params.support_radius());
+        let half_skin = self.half_skin();
         self.sort_by_cell(phase);
         let s = &mut *self;
         s.counters.time(phase, || {
@@ -1506,7 +1514,9 @@ impl SphSolver {
         self.warm.clear();
         self.density.resize(n, self.params.rest_density);
         self.pressure.resize(n, 0.0);
-        self.accel.resize(n, Vec2::ZERO);
+        if self.params.method == SphMethod::Dfsph {
+            self.accel.resize(n, Vec2::ZERO);
+        }
     }
 }
 

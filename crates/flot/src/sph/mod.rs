@@ -185,6 +185,9 @@ pub struct SphSolver {
     dt_scale: f32,
     good_steps: u32,
     backup: Option<Backup>,
+    /// Pair interactions found by the last density summation (DFSPH: the last
+    /// list build). With continuity density that is the last re-initialisation,
+    /// at most `density_reinit` steps ago: its force pass does not count them.
     pairs: u64,
     counters: Counters,
 }
@@ -455,9 +458,6 @@ struct PairTerm<L> {
     v_dot_x: L,
     /// rᵢⱼ².
     r2: L,
-    /// The lanes that are pairs: valid, and r > 0 (a list's padding lane
-    /// pairs the particle with itself).
-    ok: L,
 }
 
 struct ForceTerm<'a, K> {
@@ -465,8 +465,6 @@ struct ForceTerm<'a, K> {
     /// The fluid particles' records (the particle i side of every term).
     rec: &'a [Record],
     r2_min: f32,
-    /// h² (m²).
-    r2_max: f32,
     h2: Pack,
     eta2: f32,
     half_alpha_c_l: f32,
@@ -481,7 +479,6 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
             k,
             rec,
             r2_min: 1e-12 * h * h,
-            r2_max: h * h,
             h2: Pack::splat(h * h),
             eta2: 0.01 * l * l,
             // Π uses 1/ρ̄ᵢⱼ = 2/(ρᵢ + ρⱼ), taken as ½(1/ρᵢ + 1/ρⱼ): equal to O((Δρ/ρ)²),
@@ -497,9 +494,9 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
     /// is a neighbour (the branch is cheap next to the term it skips: in the
     /// cell-row fluid pass this took the force phase at 100k particles from
     /// 16.5 to 13.2 ms). A chunk whose neighbours all sit in its low half is
-    /// evaluated on four lanes. Also returns the mask of the lanes within h.
+    /// evaluated on four lanes.
     #[inline(always)]
-    fn eval(&self, i: usize, base: usize, valid: Pack, o: &Lanes) -> Option<(PairTerm<Pack>, u32)> {
+    fn eval(&self, i: usize, base: usize, valid: Pack, o: &Lanes) -> Option<PairTerm<Pack>> {
         let me = &self.rec[i];
         let dx = Pack::splat(me[field::X]) - lane(&o.x, base);
         let dy = Pack::splat(me[field::Y]) - lane(&o.y, base);
@@ -517,11 +514,10 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
                 g: widen(t.g),
                 v_dot_x: widen(t.v_dot_x),
                 r2: widen(t.r2),
-                ok: widen(t.ok),
             };
-            return Some((t, near));
+            return Some(t);
         }
-        Some((self.term::<Pack>(i, base, valid, o), near))
+        Some(self.term::<Pack>(i, base, valid, o))
     }
 
     /// The term on the lanes of `L` from `base`, masked by `valid`.
@@ -585,7 +581,6 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
             g,
             v_dot_x,
             r2,
-            ok,
         }
     }
 }
@@ -658,12 +653,11 @@ impl<K: Kernel> ListTerm<3> for ContinuityTerm<'_, K> {
         let diff = t.g * L::splat(self.diffusion) * (rho_i - rho_j - hydrostatic);
         let rate_i = mj * nb[field::INV_RHO] * (rho_i * flux + diff);
         let rate_j = mi * L::splat(me[field::INV_RHO]) * (rho_j * flux - diff);
-        // No density pass counts the pairs in this mode: this one does.
-        let near = t.ok & t.r2.lt(L::splat(self.force.r2_max));
+        // The pairs are counted by the summation pass (`accelerations`).
         (
             [mj * t.sx, mj * t.sy, rate_i],
             [-(mi * t.sx), -(mi * t.sy), rate_j],
-            near,
+            L::ZERO,
         )
     }
 }
@@ -1236,22 +1230,20 @@ impl SphSolver {
         let inv_rho0 = 1.0 / p.rest_density;
         // Σ mⱼSᵢⱼ over one-sided neighbours `o` (walls, periodic images) in `ranges`
         // of particle i, with the density rate (of the images as fluid with
-        // `fluid`, else of walls at rest) and the pairs within h; called only
-        // where there are ranges (see `summation_density`).
+        // `fluid`, else of walls at rest); called only where there are ranges
+        // (see `summation_density`).
         let one_sided = |i: usize, ranges: [Range<usize>; NEAR], o: &Lanes, fluid: bool| {
             let (mut ax, mut ay, mut rate) = (Pack::ZERO, Pack::ZERO, Pack::ZERO);
-            let mut hits = 0;
             let me = &verlet.rec[i];
             for r in ranges {
                 for_each_chunk(r, |base, valid| {
-                    let Some((t, near)) = term.eval(i, base, valid, o) else {
+                    let Some(t) = term.eval(i, base, valid, o) else {
                         return;
                     };
                     let mj = lane(&o.m, base);
                     ax += mj * t.sx;
                     ay += mj * t.sy;
                     if continuity {
-                        hits += near.count_ones() as u64;
                         let rho_i = Pack::splat(me[field::RHO]);
                         rate += t.g
                             * if fluid {
@@ -1272,7 +1264,7 @@ impl SphSolver {
                     }
                 });
             }
-            (Vec2::new(total(ax), total(ay)), total(rate), hits)
+            (Vec2::new(total(ax), total(ay)), total(rate))
         };
         // [ax, ay, Dρ/Dt, 0] per particle, read by the integration
         // (`walls_and_checks`) as they are.
@@ -1280,15 +1272,18 @@ impl SphSolver {
         self.accel_sums.resize(n, [0.0; 4]);
         let bands = &self.bands;
         let sums = &mut self.accel_sums;
-        let pairs = self.counters.time(phase, || {
-            let mut pairs = PairCount::default();
+        // No pair count here: the summation pass counts the pairs (with
+        // continuity density, on the steps that re-initialise it). Counting
+        // them in this pass was 5% of it (continuity, 100k, one thread:
+        // forces 7.95–8.36 → 7.51–8.00 ms without the count).
+        self.counters.time(phase, || {
             if continuity {
                 let term = ContinuityTerm {
                     force: &term,
                     diffusion,
                     hydrostatic,
                 };
-                pairs.fluid = verlet.symmetric_pass_packed(bands, sums, &term);
+                verlet.symmetric_pass_packed(bands, sums, &term);
             } else {
                 verlet.symmetric_pass_packed(bands, sums, &term);
             }
@@ -1298,44 +1293,33 @@ impl SphSolver {
             walls.par_extend(near.par_iter().with_min_len(64).map(|&i| {
                 let i = i as usize;
                 bnd.ranges_near(Vec2::new(rec[i][field::X], rec[i][field::Y]))
-                    .map_or((Vec2::ZERO, 0.0, 0), |r| one_sided(i, r, &bnd.lanes, false))
+                    .map_or((Vec2::ZERO, 0.0), |r| one_sided(i, r, &bnd.lanes, false))
             }));
-            for (&i, &(a, d, hits)) in near.iter().zip(walls.iter()) {
+            for (&i, &(a, d)) in near.iter().zip(walls.iter()) {
                 let e = &mut sums[i as usize];
                 e[0] += a.x;
                 e[1] += a.y;
                 if continuity {
                     e[2] += d;
-                    pairs.wall += hits;
                 }
             }
             // Images across a periodic seam: one-sided, as walls, in their own pass.
             if let Some(per) = per {
-                let seam: u64 = sums
-                    .par_iter_mut()
+                sums.par_iter_mut()
                     .enumerate()
                     .with_min_len(MIN_CHUNK)
-                    .map(|(i, e)| {
+                    .for_each(|(i, e)| {
                         let xi = Vec2::new(verlet.rec[i][field::X], verlet.rec[i][field::Y]);
-                        let Some(r) = per.ranges_near(xi) else {
-                            return 0;
-                        };
-                        let (ai, di, hits) = one_sided(i, r, &per.lanes, true);
-                        e[0] += ai.x;
-                        e[1] += ai.y;
-                        e[2] += di;
-                        hits
-                    })
-                    .sum();
-                // Each pair across the seam was seen from both of its particles.
-                pairs.fluid += seam / 2;
+                        if let Some(r) = per.ranges_near(xi) {
+                            let (ai, di) = one_sided(i, r, &per.lanes, true);
+                            e[0] += ai.x;
+                            e[1] += ai.y;
+                            e[2] += di;
+                        }
+                    });
             }
-            pairs
         });
         self.verlet.wall_accel = walls;
-        if continuity {
-            self.count_pairs(pairs);
-        }
     }
 
     /// Steps 6–7: with `integrate` = Some(dt), v ← v + a·dt, x ← x + v·dt

@@ -81,9 +81,8 @@ pub(super) struct VerletList {
     pub near_wall: Vec<u32>,
     /// Scratch: each `near_wall` particle's wall density sum and pair count.
     pub wall_density: Vec<(f32, u64)>,
-    /// Scratch: each `near_wall` particle's wall acceleration, density rate
-    /// and pair count.
-    pub wall_accel: Vec<(Vec2, f32, u64)>,
+    /// Scratch: each `near_wall` particle's wall acceleration and density rate.
+    pub wall_accel: Vec<(Vec2, f32)>,
 }
 
 /// A symmetric pair term over list neighbours, for lanes of either width.

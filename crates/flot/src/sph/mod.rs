@@ -187,7 +187,8 @@ pub struct SphSolver {
     backup: Option<Backup>,
     /// Pair interactions found by the last density summation (DFSPH: the last
     /// list build). With continuity density that is the last re-initialisation,
-    /// at most `density_reinit` steps ago: its force pass does not count them.
+    /// at most `density_reinit` steps ago (the start, when that is 0): its force
+    /// pass does not count them.
     pairs: u64,
     counters: Counters,
 }

@@ -220,23 +220,23 @@ impl VerletList {
     /// then one 16-byte load, add and store after a 4 × 4 transpose of the
     /// lanes, instead of a scalar one per result and lane. The additions into
     /// each entry come in the same order, so the sums are those of
-    /// `symmetric_pass`. Returns the number of pairs counted.
+    /// `symmetric_pass`. It counts no pairs (the force terms' masks are
+    /// ignored): the summation pass does.
     pub fn symmetric_pass_packed<const N: usize>(
         &self,
         bands: &[Band],
         out: &mut [[f32; 4]],
         term: &impl ListTerm<N>,
-    ) -> u64 {
+    ) {
         const { assert!(N <= 4, "four results per entry") };
         self.each_list(bands, [out], |[view], p| {
             let mut acc = [Half::ZERO; N];
-            let mut count = 0;
             // Every lane valid: a padding lane pairs the particle with itself,
             // at r = 0, which the force terms leave out (and a mask per chunk
             // was five instructions of its ~220).
             let all = Half::index().lt(Half::splat(4.0));
             for j4 in p.js.chunks_exact(4) {
-                let (to_i, to_j, ok) = term.eval(&p.me, &self.rec, j4, all);
+                let (to_i, to_j, _) = term.eval(&p.me, &self.rec, j4, all);
                 for (a, t) in acc.iter_mut().zip(to_i) {
                     *a += t;
                 }
@@ -246,14 +246,13 @@ impl VerletList {
                     let e = &mut view[j4[l] as usize - p.off];
                     *e = (Half::from(*e) + add).to_array();
                 }
-                count += pairs_in(ok.bitmask());
             }
             let e = &mut view[p.i - p.off];
             for f in 0..N {
                 e[f] += acc[f].sum();
             }
-            count
-        })
+            0
+        });
     }
 
     /// Runs `particle` on each particle's list, band by band

@@ -173,14 +173,20 @@ impl GatherRecords for Half {
     /// forces 7.9–8.1 → 7.4–7.7 ms per step (best three of five, 2026-12-17).
     #[inline(always)]
     fn gather(rec: &[[f32; 8]], js: &[u32]) -> [Self; 8] {
-        let half = |l: usize, k: usize| {
-            let r = &rec[js[l] as usize];
-            Half::from([r[4 * k], r[4 * k + 1], r[4 * k + 2], r[4 * k + 3]])
-        };
-        let [a, b, c, d] = Half::transpose(std::array::from_fn(|l| half(l, 0)));
-        let [e, f, g, h] = Half::transpose(std::array::from_fn(|l| half(l, 1)));
+        let [a, b, c, d] = gather_half(rec, js, 0);
+        let [e, f, g, h] = gather_half(rec, js, 1);
         [a, b, c, d, e, f, g, h]
     }
+}
+
+/// Fields `4k..4k + 4` of the records `rec[js[l]]`, one record per lane: one
+/// 16-byte load per record and a 4 × 4 transpose.
+#[inline(always)]
+pub fn gather_half(rec: &[[f32; 8]], js: &[u32], k: usize) -> [Half; 4] {
+    Half::transpose(std::array::from_fn(|l| {
+        let r = &rec[js[l] as usize];
+        Half::from([r[4 * k], r[4 * k + 1], r[4 * k + 2], r[4 * k + 3]])
+    }))
 }
 
 /// The width-specific part of [`Lane::gather_records`] (the `impl_lane!`

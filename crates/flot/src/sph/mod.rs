@@ -44,7 +44,7 @@ use boundary::Boundary;
 use glam::Vec2;
 use rayon::prelude::*;
 use std::ops::Range;
-use verlet::{ListTerm, Record, VerletList, field};
+use verlet::{ListTerm, Record, StagedTerm, VerletList, field};
 
 const PHASES: &[&str] = &[
     "external forces + predict",
@@ -535,28 +535,20 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
         self.term_with(&self.rec[i], valid, nb)
     }
 
-    /// The term of the particle with record `me` against list neighbours
-    /// whose records' fields are the lanes `nb` ([`Lane::gather_records`]),
-    /// masked by `valid`.
-    #[inline(always)]
-    fn term_list<L: Lane>(&self, me: &Record, nb: &[L; 8], valid: L) -> PairTerm<L> {
-        let nb = Neighbours {
-            x: nb[field::X],
-            y: nb[field::Y],
-            vx: nb[field::VX],
-            vy: nb[field::VY],
-            inv_rho: nb[field::INV_RHO],
-            p_over_rho2: nb[field::P_OVER_RHO2],
-        };
-        self.term_with(me, valid, nb)
-    }
-
     /// The term of the particle with record `me` against the neighbours `nb`,
     /// masked by `valid`.
     #[inline(always)]
     fn term_with<L: Lane>(&self, me: &Record, valid: L, nb: Neighbours<L>) -> PairTerm<L> {
-        let dx = L::splat(me[field::X]) - nb.x;
-        let dy = L::splat(me[field::Y]) - nb.y;
+        let geo = self.geometry(me, valid, [nb.x, nb.y, nb.vx, nb.vy]);
+        self.finish(me, &geo, nb.inv_rho, nb.p_over_rho2)
+    }
+
+    /// The part of the term that needs the neighbours' positions and
+    /// velocities `xv` (x, y, vx, vy) only.
+    #[inline(always)]
+    fn geometry<L: Lane>(&self, me: &Record, valid: L, xv: [L; 4]) -> PairGeometry<L> {
+        let dx = L::splat(me[field::X]) - xv[0];
+        let dy = L::splat(me[field::Y]) - xv[1];
         let r2 = dx * dx + dy * dy;
         // One mask, on the kernel factor g, which every term carries: lanes
         // outside the range or at r ≈ 0 (non-finite g) become zero; beyond the
@@ -565,13 +557,52 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
         let inv_r = rsqrt(r2);
         let g = ok.select(self.k.dw_pack(r2 * inv_r) * inv_r, L::ZERO);
         let inv_d = recip(r2 + L::splat(self.eta2));
-        let vx = L::splat(me[field::VX]) - nb.vx;
-        let vy = L::splat(me[field::VY]) - nb.vy;
-        let irs = L::splat(me[field::INV_RHO]) + nb.inv_rho;
-        let v_dot_x = vx * dx + vy * dy;
+        let vx = L::splat(me[field::VX]) - xv[2];
+        let vy = L::splat(me[field::VY]) - xv[3];
+        PairGeometry {
+            dx,
+            dy,
+            vx,
+            vy,
+            r2,
+            g,
+            inv_d,
+            v_dot_x: vx * dx + vy * dy,
+        }
+    }
+
+    /// [`ForceTerm::geometry`] against four list neighbours, every lane valid:
+    /// a padding lane pairs the particle with itself, at r = 0, which the mask
+    /// on r² leaves out (and a lane mask per chunk was five instructions of
+    /// its ~220).
+    #[inline(always)]
+    fn list_geometry(&self, me: &Record, xv: [Half; 4]) -> PairGeometry<Half> {
+        self.geometry(me, Half::index().lt(Half::splat(4.0)), xv)
+    }
+
+    /// The term from its geometry and the neighbours' 1/ρ and p/ρ².
+    #[inline(always)]
+    fn finish<L: Lane>(
+        &self,
+        me: &Record,
+        geo: &PairGeometry<L>,
+        inv_rho: L,
+        p_over_rho2: L,
+    ) -> PairTerm<L> {
+        let PairGeometry {
+            dx,
+            dy,
+            vx,
+            vy,
+            r2,
+            g,
+            inv_d,
+            v_dot_x,
+        } = *geo;
+        let irs = L::splat(me[field::INV_RHO]) + inv_rho;
         let mu = v_dot_x.min(L::ZERO) * inv_d;
         let coef = g
-            * (L::splat(me[field::P_OVER_RHO2]) + nb.p_over_rho2
+            * (L::splat(me[field::P_OVER_RHO2]) + p_over_rho2
                 - L::splat(self.half_alpha_c_l) * mu * irs);
         let visc = g * L::splat(self.nu) * irs * r2 * inv_d;
         PairTerm {
@@ -586,23 +617,77 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
     }
 }
 
-impl<K: Kernel> ListTerm<2> for ForceTerm<'_, K> {
+/// The part of a force term that needs positions and velocities only.
+#[derive(Clone, Copy)]
+struct PairGeometry<L> {
+    dx: L,
+    dy: L,
+    /// vᵢⱼ.
+    vx: L,
+    vy: L,
+    r2: L,
+    /// (dW/dr)/r, masked.
+    g: L,
+    /// 1/(r² + η²).
+    inv_d: L,
+    v_dot_x: L,
+}
+
+impl<K: Kernel> StagedTerm<2> for ForceTerm<'_, K> {
+    type Stage = PairGeometry<Half>;
+    const EMPTY: Self::Stage = PairGeometry {
+        dx: Half::ZERO,
+        dy: Half::ZERO,
+        vx: Half::ZERO,
+        vy: Half::ZERO,
+        r2: Half::ZERO,
+        g: Half::ZERO,
+        inv_d: Half::ZERO,
+        v_dot_x: Half::ZERO,
+    };
     #[inline(always)]
-    fn eval<L: Lane>(
-        &self,
-        me: &Record,
-        rec: &[Record],
-        js: &[u32],
-        valid: L,
-    ) -> ([L; 2], [L; 2], L) {
-        let nb = L::gather_records(rec, js);
-        let t = self.term_list(me, &nb, valid);
-        let (mj, mi) = (nb[field::M], L::splat(me[field::M]));
-        // Pairs are counted by the density pass: no mask to count here.
+    fn first(&self, me: &Record, nb: [Half; 4]) -> Self::Stage {
+        self.list_geometry(me, nb)
+    }
+    #[inline(always)]
+    fn second(&self, me: &Record, s: &Self::Stage, nb: [Half; 4]) -> ([Half; 2], [Half; 2]) {
+        let off = field::INV_RHO;
+        let t = self.finish(
+            me,
+            s,
+            nb[field::INV_RHO - off],
+            nb[field::P_OVER_RHO2 - off],
+        );
+        let (mj, mi) = (nb[field::M - off], Half::splat(me[field::M]));
+        ([mj * t.sx, mj * t.sy], [-(mi * t.sx), -(mi * t.sy)])
+    }
+}
+
+impl<K: Kernel> StagedTerm<3> for ContinuityTerm<'_, K> {
+    type Stage = PairGeometry<Half>;
+    const EMPTY: Self::Stage = <ForceTerm<'_, K> as StagedTerm<2>>::EMPTY;
+    #[inline(always)]
+    fn first(&self, me: &Record, nb: [Half; 4]) -> Self::Stage {
+        self.force.list_geometry(me, nb)
+    }
+    #[inline(always)]
+    fn second(&self, me: &Record, s: &Self::Stage, nb: [Half; 4]) -> ([Half; 3], [Half; 3]) {
+        let off = field::INV_RHO;
+        let inv_rho_j = nb[field::INV_RHO - off];
+        let t = self
+            .force
+            .finish(me, s, inv_rho_j, nb[field::P_OVER_RHO2 - off]);
+        let (mj, mi) = (nb[field::M - off], Half::splat(me[field::M]));
+        let (rho_i, rho_j) = (Half::splat(me[field::RHO]), nb[field::RHO - off]);
+        let flux = t.g * t.v_dot_x;
+        let hydrostatic =
+            Half::splat(self.hydrostatic.x) * t.dx + Half::splat(self.hydrostatic.y) * t.dy;
+        let diff = t.g * Half::splat(self.diffusion) * (rho_i - rho_j - hydrostatic);
+        let rate_i = mj * inv_rho_j * (rho_i * flux + diff);
+        let rate_j = mi * Half::splat(me[field::INV_RHO]) * (rho_j * flux - diff);
         (
-            [mj * t.sx, mj * t.sy],
-            [-(mi * t.sx), -(mi * t.sy)],
-            L::ZERO,
+            [mj * t.sx, mj * t.sy, rate_i],
+            [-(mi * t.sx), -(mi * t.sy), rate_j],
         )
     }
 }
@@ -634,33 +719,6 @@ struct ContinuityTerm<'a, K> {
     diffusion: f32,
     /// ρ₀G/c² (kg/m⁴): ρᴴᵢ − ρᴴⱼ = hydrostatic·xᵢⱼ.
     hydrostatic: Vec2,
-}
-
-impl<K: Kernel> ListTerm<3> for ContinuityTerm<'_, K> {
-    #[inline(always)]
-    fn eval<L: Lane>(
-        &self,
-        me: &Record,
-        rec: &[Record],
-        js: &[u32],
-        valid: L,
-    ) -> ([L; 3], [L; 3], L) {
-        let nb = L::gather_records(rec, js);
-        let t = self.force.term_list(me, &nb, valid);
-        let (mj, mi) = (nb[field::M], L::splat(me[field::M]));
-        let (rho_i, rho_j) = (L::splat(me[field::RHO]), nb[field::RHO]);
-        let flux = t.g * t.v_dot_x;
-        let hydrostatic = L::splat(self.hydrostatic.x) * t.dx + L::splat(self.hydrostatic.y) * t.dy;
-        let diff = t.g * L::splat(self.diffusion) * (rho_i - rho_j - hydrostatic);
-        let rate_i = mj * nb[field::INV_RHO] * (rho_i * flux + diff);
-        let rate_j = mi * L::splat(me[field::INV_RHO]) * (rho_j * flux - diff);
-        // The pairs are counted by the summation pass (`accelerations`).
-        (
-            [mj * t.sx, mj * t.sy, rate_i],
-            [-(mi * t.sx), -(mi * t.sy), rate_j],
-            L::ZERO,
-        )
-    }
 }
 
 impl SphSolver {
@@ -1284,9 +1342,9 @@ impl SphSolver {
                     diffusion,
                     hydrostatic,
                 };
-                verlet.symmetric_pass_packed(bands, sums, &term);
+                verlet.symmetric_pass_staged(bands, sums, &term);
             } else {
-                verlet.symmetric_pass_packed(bands, sums, &term);
+                verlet.symmetric_pass_staged(bands, sums, &term);
             }
             // Walls: only the particles that can reach them (see `summation_density`).
             let (near, rec) = (&verlet.near_wall, &verlet.rec);

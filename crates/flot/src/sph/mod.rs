@@ -314,8 +314,9 @@ fn summation_density<K: Kernel>(
         kernel_at(k, dx, dy, valid)
     };
     /// ρᵢ += mⱼW, ρⱼ += mᵢW over list pairs.
-    struct Summation<'a, K>(&'a K);
-    impl<K: Kernel> ListTerm<1> for Summation<'_, K> {
+    #[derive(Clone, Copy)]
+    struct Summation<K>(K);
+    impl<K: Kernel> ListTerm<1> for Summation<K> {
         #[inline(always)]
         fn eval<L: Lane>(
             &self,
@@ -327,11 +328,11 @@ fn summation_density<K: Kernel>(
             let nb = L::gather_records(rec, js);
             let dx = L::splat(me[field::X]) - nb[field::X];
             let dy = L::splat(me[field::Y]) - nb[field::Y];
-            let (w, ok) = kernel_at(self.0, dx, dy, valid);
+            let (w, ok) = kernel_at(&self.0, dx, dy, valid);
             ([w * nb[field::M]], [w * L::splat(me[field::M])], ok)
         }
     }
-    let fluid = verlet.symmetric_pass(bands, [&mut density[..]], &Summation(k));
+    let fluid = verlet.symmetric_pass(bands, [&mut density[..]], &Summation(*k));
     // Σ m_b W_ib over one-sided neighbours `o` (walls, periodic images) in
     // `ranges` of particle i, and how many there were.
     // Called only where there are ranges: the closure is compiled out of line,
@@ -461,8 +462,12 @@ struct PairTerm<L> {
     r2: L,
 }
 
+#[derive(Clone, Copy)]
 struct ForceTerm<'a, K> {
-    k: &'a K,
+    /// By value, as are the other fields: a pass copies the term into a local,
+    /// whose fields then stay in registers (through a reference they were
+    /// reloaded after every store into the neighbours' sums, which might alias).
+    k: K,
     /// The fluid particles' records (the particle i side of every term).
     rec: &'a [Record],
     r2_min: f32,
@@ -477,7 +482,7 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
         let h = k.support();
         let l = 0.5 * h;
         ForceTerm {
-            k,
+            k: *k,
             rec,
             r2_min: 1e-12 * h * h,
             h2: Pack::splat(h * h),
@@ -713,8 +718,9 @@ impl<K: Kernel> StagedTerm<3> for ContinuityTerm<'_, K> {
 /// hydrostatic density ρᴴ (linearised, ρᴴᵢ − ρᴴⱼ = ρ₀ G·xᵢⱼ/c², as Fourtakis et
 /// al. 2019 correct δ-SPH), whose Laplacian is not zero at a free surface or wall
 /// where the kernel is cut; as R(a) is zero in a tank at rest, so is this.
+#[derive(Clone, Copy)]
 struct ContinuityTerm<'a, K> {
-    force: &'a ForceTerm<'a, K>,
+    force: ForceTerm<'a, K>,
     /// 2(δℓc + c²Δt) (m²/s).
     diffusion: f32,
     /// ρ₀G/c² (kg/m⁴): ρᴴᵢ − ρᴴⱼ = hydrostatic·xᵢⱼ.
@@ -1338,7 +1344,7 @@ impl SphSolver {
         self.counters.time(phase, || {
             if continuity {
                 let term = ContinuityTerm {
-                    force: &term,
+                    force: term,
                     diffusion,
                     hydrostatic,
                 };

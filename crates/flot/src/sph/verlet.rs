@@ -86,7 +86,7 @@ pub(super) struct VerletList {
 }
 
 /// A symmetric pair term over list neighbours, for lanes of either width.
-pub(super) trait ListTerm<const N: usize>: Sync {
+pub(super) trait ListTerm<const N: usize>: Sync + Copy {
     /// What the particle with record `me` receives and what each neighbour
     /// lane (records `rec[js[l]]`, see [`Lane::gather_records`]) receives, and
     /// the mask of the pairs to count; `valid` marks the lanes to evaluate.
@@ -194,8 +194,10 @@ impl VerletList {
         term: &impl ListTerm<N>,
     ) -> u64 {
         self.each_list(bands, out, |view, p| {
+            // A local copy: see `ForceTerm::k`.
+            let term = *term;
             let pass = ListPass {
-                term,
+                term: &term,
                 rec: &self.rec,
                 me: &p.me,
                 off: p.off,
@@ -241,6 +243,8 @@ impl VerletList {
         for_each_band(bands, [out], |b, band, [view]| {
             let list = &self.bands[b];
             let off = band.write.start;
+            // A local copy: see `ForceTerm::k`.
+            let term = *term;
             let mut staged = [T::EMPTY; STAGE_BLOCK];
             for (k, i) in band.own.clone().enumerate() {
                 let me = self.rec[i];
@@ -309,7 +313,7 @@ const STAGE_BLOCK: usize = 8;
 /// A symmetric pair term on four lanes in two stages, so that a pass runs the
 /// first stage of several chunks, which depend on nothing but the gathered
 /// records, before their second stages ([`VerletList::symmetric_pass_staged`]).
-pub(super) trait StagedTerm<const N: usize>: Sync {
+pub(super) trait StagedTerm<const N: usize>: Sync + Copy {
     /// What the first stage hands the second.
     type Stage: Copy;
     /// A placeholder stage.

@@ -220,7 +220,8 @@ impl VerletList {
     /// [`VerletList::symmetric_pass`]): a neighbour's results are one 16-byte
     /// load, add and store after a 4 × 4 transpose of the lanes. For each block
     /// of up to [`STAGE_BLOCK`] chunks of a particle's list, every chunk's
-    /// first stage runs before the second stages.
+    /// first stage runs before the second stages. It counts no pairs: the
+    /// summation pass does.
     ///
     /// Why two stages: a force chunk is about 220 instructions on one chain of
     /// some 75 cycles (gather, r², 1/r, dW/dr, the pressure and viscosity

@@ -1036,25 +1036,31 @@ impl SphSolver {
         let invalid = at.is_none();
         s.counters.time(0, || {
             let moved = v
-                .par_iter_mut()
-                .zip(xp.par_iter_mut())
-                .zip(rec.par_iter_mut())
+                .par_chunks_mut(MIN_CHUNK)
+                .zip(xp.par_chunks_mut(MIN_CHUNK))
+                .zip(rec.par_chunks_mut(MIN_CHUNK))
                 .enumerate()
-                .with_min_len(MIN_CHUNK)
-                .map(|(i, ((vi, pi), r))| {
-                    let xi = x[i];
-                    let mut a = g;
-                    for f in forces {
-                        a += f.accel(xi, *vi);
+                .map(|(c, ((vs, ps), rs))| {
+                    // Locals for the chunk's loop, as in `walls_and_checks`.
+                    let (g, width, limit, at, forces) = (g, width, limit, at, &forces[..]);
+                    let mut moved = false;
+                    for (k, ((vi, pi), r)) in vs.iter_mut().zip(ps).zip(rs).enumerate() {
+                        let i = c * MIN_CHUNK + k;
+                        let xi = x[i];
+                        let mut a = g;
+                        for f in forces {
+                            a += f.accel(xi, *vi);
+                        }
+                        *vi += a * dt;
+                        let mut p = xi + *vi * dt;
+                        if let Some(w) = width {
+                            p = wrap_x(p, w);
+                        }
+                        *pi = p;
+                        *r = [p.x, p.y, vi.x, vi.y, r[4], r[5], m[i], r[7]];
+                        moved |= at.is_some_and(|at| (p - at[i]).length_squared() > limit);
                     }
-                    *vi += a * dt;
-                    let mut p = xi + *vi * dt;
-                    if let Some(w) = width {
-                        p = wrap_x(p, w);
-                    }
-                    *pi = p;
-                    *r = [p.x, p.y, vi.x, vi.y, r[4], r[5], m[i], r[7]];
-                    at.is_some_and(|at| (p - at[i]).length_squared() > limit)
+                    moved
                 })
                 .reduce(|| false, |a, b| a | b);
             moved || invalid || width.is_some()
@@ -1441,38 +1447,52 @@ impl SphSolver {
         let (x, v, rho) = (&mut self.x, &mut self.v, &mut self.density);
         let (step, time) = (self.step, self.time);
         let (vmax, amax, first_bad) = self.counters.time(phase, || {
-            x.par_iter_mut()
-                .zip(v.par_iter_mut())
-                .zip(rho.par_iter_mut())
+            x.par_chunks_mut(MIN_CHUNK)
+                .zip(v.par_chunks_mut(MIN_CHUNK))
+                .zip(rho.par_chunks_mut(MIN_CHUNK))
                 .enumerate()
-                .with_min_len(MIN_CHUNK)
-                .map(|(i, ((xi, vi), rho_i))| {
-                    let (acc, rate) = motion(i);
-                    if let Some(dt) = integrate {
-                        *vi += acc * dt;
-                        *xi += *vi * dt;
-                    }
-                    if let Some(dt) = rate_dt {
-                        *rho_i += rate * dt;
-                    }
-                    let ok =
-                        xi.is_finite() & vi.is_finite() & (*rho_i > 0.0) & (*rho_i <= limit * rho0);
-                    for d in 0..2 {
-                        if xi[d] < lo[d] {
-                            xi[d] = lo[d];
-                            if vi[d] < 0.0 {
-                                vi[d] = -vi[d] * damping;
-                            }
-                        } else if xi[d] > hi[d] {
-                            xi[d] = hi[d];
-                            if vi[d] > 0.0 {
-                                vi[d] = -vi[d] * damping;
+                .map(|(c, ((xs, vs), rs))| {
+                    // Locals for the chunk's loop: read through the closure's
+                    // captures, they were reloaded after every store.
+                    let (motion, integrate, rate_dt) = (motion, integrate, rate_dt);
+                    let (lo, hi, damping, limit, rho0) = (lo, hi, damping, limit, rho0);
+                    let (mut vmax, mut amax, mut bad) = (0.0f32, 0.0f32, u32::MAX);
+                    let items = xs.iter_mut().zip(vs.iter_mut()).zip(rs.iter_mut());
+                    for (k, ((xi, vi), rho_i)) in items.enumerate() {
+                        let i = c * MIN_CHUNK + k;
+                        let (acc, rate) = motion(i);
+                        if let Some(dt) = integrate {
+                            *vi += acc * dt;
+                            *xi += *vi * dt;
+                        }
+                        if let Some(dt) = rate_dt {
+                            *rho_i += rate * dt;
+                        }
+                        let ok = xi.is_finite()
+                            & vi.is_finite()
+                            & (*rho_i > 0.0)
+                            & (*rho_i <= limit * rho0);
+                        for d in 0..2 {
+                            if xi[d] < lo[d] {
+                                xi[d] = lo[d];
+                                if vi[d] < 0.0 {
+                                    vi[d] = -vi[d] * damping;
+                                }
+                            } else if xi[d] > hi[d] {
+                                xi[d] = hi[d];
+                                if vi[d] > 0.0 {
+                                    vi[d] = -vi[d] * damping;
+                                }
                             }
                         }
+                        // Squared: one root for the maximum, not two per particle.
+                        vmax = vmax.max(vi.length_squared());
+                        amax = amax.max(acc.length_squared());
+                        if !ok {
+                            bad = bad.min(i as u32);
+                        }
                     }
-                    // Squared: one root for the maximum, not two per particle.
-                    let bad = if ok { u32::MAX } else { i as u32 };
-                    (vi.length_squared(), acc.length_squared(), bad)
+                    (vmax, amax, bad)
                 })
                 .reduce(
                     || (0.0f32, 0.0f32, u32::MAX),

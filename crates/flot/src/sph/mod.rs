@@ -464,9 +464,10 @@ struct PairTerm<L> {
 
 #[derive(Clone, Copy)]
 struct ForceTerm<'a, K> {
-    /// By value, as are the other fields: a pass copies the term into a local,
-    /// whose fields then stay in registers (through a reference they were
-    /// reloaded after every store into the neighbours' sums, which might alias).
+    /// By value, as are the constants below: a pass copies the term into a
+    /// local, whose fields then stay in registers (through a reference they
+    /// were reloaded after every store into the neighbours' sums, which might
+    /// alias them).
     k: K,
     /// The fluid particles' records (the particle i side of every term).
     rec: &'a [Record],

@@ -189,6 +189,16 @@ pub fn gather_half(rec: &[[f32; 8]], js: &[u32], k: usize) -> [Half; 4] {
     }))
 }
 
+/// The mask of the lanes of `js` (four list indices) other than `i`: a list
+/// padded with its own particle's index tells its padding lanes apart by one
+/// integer compare, not by converting a count of real lanes and comparing it
+/// with the lane index in every chunk.
+#[inline(always)]
+pub fn other_than(js: &[u32], i: usize) -> Half {
+    let js = wide::u32x4::from([js[0], js[1], js[2], js[3]]);
+    wide::bytemuck::cast(!js.simd_eq(wide::u32x4::splat(i as u32)))
+}
+
 /// The width-specific part of [`Lane::gather_records`] (the `impl_lane!`
 /// macro writes what both widths share).
 trait GatherRecords: Sized {

@@ -269,6 +269,90 @@ fn neighbour_list_keeps_every_pair_between_rebuilds() {
 }
 
 #[test]
+fn staged_force_pass_matches_brute_force() {
+    // The two-stage force pass (blocks of chunks, padding lanes, the scatter
+    // into j) against every pair summed in f64, on particles away from the
+    // walls (their wall terms are summed apart). A smoothing ratio of 5 gives
+    // about 40 forward neighbours: lists of several blocks of eight chunks.
+    let mut scene = Scene::builtin("dam-break").expect("built-in scene");
+    scene.set_path("solver.spacing", "0.04").expect("valid");
+    scene
+        .set_path("solver.smoothing_ratio", "5")
+        .expect("valid");
+    let mut s = SphSolver::new(&scene).expect("builds");
+    for _ in 0..30 {
+        s.try_step(f64::INFINITY).expect("stable");
+    }
+    let p = &s.params;
+    let h = f64::from(p.support_radius());
+    let k = CubicSpline::new(p.support_radius());
+    let l = 0.5 * h;
+    let (eta2, nu) = (0.01 * l * l, f64::from(p.viscosity));
+    let half_alpha_c_l =
+        0.5 * f64::from(p.artificial_viscosity) * f64::from(p.effective_sound_speed()) * l;
+    let rec = &s.verlet.rec;
+    let f = |r: &Record, k: usize| f64::from(r[k]);
+    let (mut checked, mut longest) = (0, 0);
+    for (i, me) in rec.iter().enumerate() {
+        if s.verlet.near_wall.binary_search(&(i as u32)).is_ok() {
+            continue;
+        }
+        let (mut a, mut scale, mut pairs) = ([0.0f64; 2], 0.0f64, 0);
+        for (j, nb) in rec.iter().enumerate() {
+            let (dx, dy) = (
+                f(me, field::X) - f(nb, field::X),
+                f(me, field::Y) - f(nb, field::Y),
+            );
+            let r2 = dx * dx + dy * dy;
+            if j == i || r2 >= h * h {
+                continue;
+            }
+            pairs += 1;
+            let r = r2.sqrt();
+            let g = f64::from(k.dw(r as f32)) / r;
+            let (vx, vy) = (
+                f(me, field::VX) - f(nb, field::VX),
+                f(me, field::VY) - f(nb, field::VY),
+            );
+            let irs = f(me, field::INV_RHO) + f(nb, field::INV_RHO);
+            let mu = (vx * dx + vy * dy).min(0.0) / (r2 + eta2);
+            let coef = g
+                * (f(me, field::P_OVER_RHO2) + f(nb, field::P_OVER_RHO2)
+                    - half_alpha_c_l * mu * irs);
+            let visc = g * nu * irs * r2 / (r2 + eta2);
+            let m = f(nb, field::M);
+            let t = [m * (visc * vx - coef * dx), m * (visc * vy - coef * dy)];
+            a[0] += t[0];
+            a[1] += t[1];
+            scale += t[0].abs() + t[1].abs();
+        }
+        longest = longest.max(pairs);
+        let got = s.accel_sums[i];
+        for d in 0..2 {
+            // The pressure terms of a particle nearly cancel: the tolerance is
+            // on the sum of their sizes (a pair missed or counted twice is
+            // about 1/pairs of it).
+            let err = (f64::from(got[d]) - a[d]).abs();
+            assert!(
+                err < 1e-4 * scale,
+                "particle {i}, component {d}: pass {} against brute force {} (scale {scale})",
+                got[d],
+                a[d]
+            );
+        }
+        checked += 1;
+    }
+    assert!(
+        checked > 100,
+        "only {checked} particles away from the walls"
+    );
+    assert!(
+        longest > 4 * 8 * 2,
+        "{longest} neighbours: no list spans two blocks"
+    );
+}
+
+#[test]
 fn same_seed_gives_identical_output() {
     let run = || {
         let mut s = sim("random", &[]);

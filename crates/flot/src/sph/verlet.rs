@@ -27,7 +27,9 @@
 
 use super::MIN_CHUNK;
 use super::boundary::Boundary;
-use crate::lanes::{Half, Lane, Lanes, Pack, for_each_band, for_each_chunk, gather_half, lane};
+use crate::lanes::{
+    Half, Lane, Lanes, Pack, for_each_band, for_each_chunk, gather_half, lane, other_than,
+};
 use crate::neighbours::{Band, CellGrid};
 use glam::Vec2;
 use rayon::prelude::*;
@@ -56,8 +58,6 @@ struct BandList {
     /// `start[k]..start[k + 1]` index the list of particle `own.start + k`,
     /// padded with the particle itself to a multiple of four.
     start: Vec<u32>,
-    /// Real (unpadded) length of each list.
-    len: Vec<u32>,
     /// Sorted index j of each forward neighbour.
     j: Vec<u32>,
 }
@@ -131,7 +131,6 @@ impl VerletList {
             .zip(bands.par_iter())
             .for_each(|(list, band)| {
                 list.start.clear();
-                list.len.clear();
                 list.j.clear();
                 list.start.push(0);
                 for i in band.own.clone() {
@@ -150,8 +149,8 @@ impl VerletList {
                         });
                     }
                     let len = list.j.len() - first;
-                    list.len.push(len as u32);
-                    // Padded with i: a padding lane is masked out by `len`, and
+                    // Padded with i, which no real pair holds (j > i): a
+                    // padding lane is told by its index ([`other_than`]), and
                     // its gathers stay in bounds.
                     list.j.resize(first + len.next_multiple_of(4), i as u32);
                     list.start.push(list.j.len() as u32);
@@ -193,25 +192,35 @@ impl VerletList {
         out: [&mut [f32]; N],
         term: &impl ListTerm<N>,
     ) -> u64 {
-        self.each_list(bands, out, |view, p| {
-            // A local copy: see `ForceTerm::k`.
+        let pairs = std::sync::atomic::AtomicU64::new(0);
+        for_each_band(bands, out, |b, band, mut view| {
+            let list = &self.bands[b];
+            let off = band.write.start;
+            // A local copy: see `ForceTerm::k`. Once per band, with the
+            // loop's other constants, rather than once per particle (through
+            // a per-particle closure, its captures were reloaded and the
+            // kernel's constants splatted again for every particle).
             let term = *term;
-            let pass = ListPass {
-                term: &term,
-                rec: &self.rec,
-                me: &p.me,
-                off: p.off,
-            };
-            let mut acc = [Half::ZERO; N];
-            let mut count = 0;
-            for (c, j4) in p.js.chunks_exact(4).enumerate() {
-                count += pass.chunk(j4, p.len - 4 * c, &mut acc, view);
+            let mut count = 0u64;
+            for (k, i) in band.own.clone().enumerate() {
+                let me = self.rec[i];
+                let js = &list.j[list.start[k] as usize..list.start[k + 1] as usize];
+                let mut acc = [Half::ZERO; N];
+                for j4 in js.chunks_exact(4) {
+                    let (to_i, to_j, ok) = term.eval(&me, &self.rec, j4, other_than(j4, i));
+                    for f in 0..N {
+                        acc[f] += to_i[f];
+                        to_j[f].each(|l, x| view[f][j4[l] as usize - off] += x);
+                    }
+                    count += pairs_in(ok.bitmask());
+                }
+                for f in 0..N {
+                    view[f][i - off] += acc[f].sum();
+                }
             }
-            for f in 0..N {
-                view[f][p.i - p.off] += acc[f].sum();
-            }
-            count
-        })
+            pairs.fetch_add(count, std::sync::atomic::Ordering::Relaxed);
+        });
+        pairs.into_inner()
     }
 
     /// Evaluates a term in two stages ([`StagedTerm`]) for every list pair,
@@ -275,36 +284,6 @@ impl VerletList {
             }
         });
     }
-
-    /// Runs `particle` on each particle's list, band by band
-    /// ([`for_each_band`]) with the band's write views of `out`, and returns
-    /// the sum of what it returns (pairs counted).
-    fn each_list<T: Send, const M: usize>(
-        &self,
-        bands: &[Band],
-        out: [&mut [T]; M],
-        particle: impl Fn(&mut [&mut [T]; M], &Listed) -> u64 + Sync,
-    ) -> u64 {
-        let pairs = std::sync::atomic::AtomicU64::new(0);
-        for_each_band(bands, out, |b, band, mut view| {
-            let list = &self.bands[b];
-            let mut count = 0u64;
-            for (k, i) in band.own.clone().enumerate() {
-                let p = Listed {
-                    i,
-                    off: band.write.start,
-                    // Copied once: the term's splats then come from the
-                    // stack, not through bounds-checked loads for every chunk.
-                    me: self.rec[i],
-                    js: &list.j[list.start[k] as usize..list.start[k + 1] as usize],
-                    len: list.len[k] as usize,
-                };
-                count += particle(&mut view, &p);
-            }
-            pairs.fetch_add(count, std::sync::atomic::Ordering::Relaxed);
-        });
-        pairs.into_inner()
-    }
 }
 
 /// Chunks of a list whose first stages run before their second stages in
@@ -325,53 +304,6 @@ pub(super) trait StagedTerm<const N: usize>: Sync + Copy {
     /// What the particle and each neighbour receive, from the stage and the
     /// second halves of the records (fields 4..8).
     fn second(&self, me: &Record, s: &Self::Stage, nb: [Half; 4]) -> ([Half; N], [Half; N]);
-}
-
-/// One particle's list in a pass ([`VerletList::each_list`]).
-struct Listed<'a> {
-    /// Its sorted index.
-    i: usize,
-    /// The first index of its band's write views.
-    off: usize,
-    /// Its record.
-    me: Record,
-    /// Its neighbours, padded to a multiple of four, `len` of them real.
-    js: &'a [u32],
-    len: usize,
-}
-
-/// What a list pass's chunks share: the term, the records, the particle's
-/// record and the offset of its band's write views.
-struct ListPass<'a, T> {
-    term: &'a T,
-    rec: &'a [Record],
-    me: &'a Record,
-    off: usize,
-}
-
-impl<T> ListPass<'_, T> {
-    /// The term against the neighbours `js` (one per lane of `L`, the first
-    /// `left` real), accumulated into `acc` for the particle and added into
-    /// `view` for each neighbour; returns the pairs counted.
-    #[inline(always)]
-    fn chunk<const N: usize, L: Lane>(
-        &self,
-        js: &[u32],
-        left: usize,
-        acc: &mut [L; N],
-        view: &mut [&mut [f32]; N],
-    ) -> u64
-    where
-        T: ListTerm<N>,
-    {
-        let valid = L::index().lt(L::splat(left as f32));
-        let (to_i, to_j, ok) = self.term.eval(self.me, self.rec, js, valid);
-        for f in 0..N {
-            acc[f] += to_i[f];
-            to_j[f].each(|l, x| view[f][js[l] as usize - self.off] += x);
-        }
-        pairs_in(ok.bitmask())
-    }
 }
 
 /// Set bits of a mask of up to eight lanes, by table: `count_ones` is a dozen

@@ -46,72 +46,63 @@ struct Block {
     g: Vec<f32>,
     w: Vec<f32>,
     f: Vec<f32>,
+    /// Build scratch, persistent (see [`Scratch`]).
+    scratch: Scratch,
 }
 
-/// Lanes of real pairs, compacted on a small stack buffer (one write per set
-/// bit of the chunk's mask: 8% faster than writing all eight lanes branch-free
-/// and advancing by each lane's bit, with ~3 pairs per chunk) and copied to the
-/// block's lists in runs, with no capacity check per pair.
-struct Staging {
+/// A block's pairs since its last flush to the lists, built in two stages
+/// ([`PairLists::build`]): the candidates closer than h compacted with their
+/// offsets and masses (`dx`, `dy`, `m`, `j`), then the kernel on the compacted
+/// lanes, eight at a time, into `g`, `w` and `f`. Kept with the block, so the
+/// build allocates nothing once the buffers have grown to the largest
+/// neighbourhood.
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    /// Pairs staged (the rest is room for the next particle).
     len: usize,
-    j: [u32; STAGING],
+    dx: Vec<f32>,
+    dy: Vec<f32>,
+    m: Vec<f32>,
+    j: Vec<u32>,
     /// mⱼ∇W, x and y interleaved as in [`Pairs::g`].
-    g: [f32; 2 * STAGING],
-    w: [f32; STAGING],
-    f: [f32; STAGING],
+    g: Vec<f32>,
+    w: Vec<f32>,
+    f: Vec<f32>,
 }
 
-/// Capacity of [`Staging`]; flushed when a chunk might not fit.
-const STAGING: usize = 64;
+/// Staged pairs above which a block's scratch is copied to its lists (per
+/// particle, the copies were 3% of a DFSPH step in memmove).
+const FLUSH: usize = 256;
 
-impl Default for Staging {
-    fn default() -> Self {
-        Staging {
-            len: 0,
-            j: [0; STAGING],
-            g: [0.0; 2 * STAGING],
-            w: [0.0; STAGING],
-            f: [0.0; STAGING],
-        }
-    }
-}
-
-impl Staging {
-    /// Stages the lanes of `bits` of a chunk at `base`: values mⱼ∇W (x, y), mⱼW
-    /// and the viscous factor.
+impl Scratch {
+    /// Room for `more` pairs past the staged ones, and a pack of padding.
     #[inline(always)]
-    fn push(&mut self, block: &mut Block, base: usize, bits: u32, values: [Pack; 4]) {
-        if self.len + LANES > STAGING {
-            self.flush(block);
+    fn reserve(&mut self, more: usize) {
+        let need = self.len + more + LANES;
+        if self.j.len() < need {
+            self.dx.resize(need, 0.0);
+            self.dy.resize(need, 0.0);
+            self.m.resize(need, 0.0);
+            self.j.resize(need, 0);
+            self.g.resize(2 * need, 0.0);
+            self.w.resize(need, 0.0);
+            self.f.resize(need, 0.0);
         }
-        let [gx, gy, w, f] = values.map(|p| p.to_array());
-        let mut bits = bits;
-        while bits != 0 {
-            let l = bits.trailing_zeros() as usize;
-            bits &= bits - 1;
-            let at = self.len;
-            self.j[at] = (base + l) as u32;
-            self.g[2 * at] = gx[l];
-            self.g[2 * at + 1] = gy[l];
-            self.w[at] = w[l];
-            self.f[at] = f[l];
-            self.len += 1;
-        }
-    }
-
-    /// Appends the staged pairs to `block`.
-    #[inline(always)]
-    fn flush(&mut self, block: &mut Block) {
-        let n = self.len;
-        block.j.extend_from_slice(&self.j[..n]);
-        block.g.extend_from_slice(&self.g[..2 * n]);
-        block.w.extend_from_slice(&self.w[..n]);
-        block.f.extend_from_slice(&self.f[..n]);
-        self.len = 0;
     }
 }
 
 impl Block {
+    /// Appends the staged pairs to the lists.
+    fn flush(&mut self) {
+        let n = self.scratch.len;
+        let s = &mut self.scratch;
+        self.j.extend_from_slice(&s.j[..n]);
+        self.g.extend_from_slice(&s.g[..2 * n]);
+        self.w.extend_from_slice(&s.w[..n]);
+        self.f.extend_from_slice(&s.f[..n]);
+        s.len = 0;
+    }
+
     #[inline(always)]
     fn pairs(&self, k: usize) -> Pairs<'_> {
         let r = self.start[k] as usize..self.start[k + 1] as usize;
@@ -183,28 +174,30 @@ impl PairLists {
         let eta2 = Pack::splat(0.0025 * k.support() * k.support());
         let w0 = k.w(0.0);
         let lanes_index = Pack::from(std::array::from_fn::<f32, { LANES }, _>(|l| l as f32));
-        // W, mⱼ∇W (x, y) and the viscous factor of a chunk of neighbours in `o`,
-        // and the mask of real neighbours other than particle `skip`; None when
-        // the chunk holds none (common in the outer rows of the stencil), which
-        // skips the kernel.
-        let chunk = |xi: Vec2, o: &Lanes, base: usize, valid: Pack, skip: Option<usize>| {
-            let dx = Pack::splat(xi.x) - lane(&o.x, base);
-            let dy = Pack::splat(xi.y) - lane(&o.y, base);
+        // W, mⱼ∇W (x, y) and the viscous factor of neighbours at offsets
+        // (dx, dy) with masses m (zero in lanes that are not neighbours).
+        let values = |dx: Pack, dy: Pack, m: Pack| {
             let r2 = dx * dx + dy * dy;
-            let skip = Pack::splat(lane_in_chunk(skip, base));
-            let ok = valid & r2.simd_lt(h2) & lanes_index.simd_ne(skip);
-            if ok.to_bitmask() == 0 {
-                return None;
-            }
             // r ≈ 0 (coincident particles) has no direction: W counts, ∇W does not.
             let far = r2_min.simd_lt(r2);
             let inv_r = rsqrt(r2.fast_max(r2_min));
             let r = r2 * inv_r;
-            let m = ok.select(lane(&o.m, base), Pack::ZERO);
             let w = m * k.w_pack(r);
             let g = far.select(m * k.dw_pack(r) * inv_r, Pack::ZERO);
             let f = g * r2 * recip(r2 + eta2);
-            Some((ok, w, g * dx, g * dy, f))
+            (w, g * dx, g * dy, f)
+        };
+        // The values of a chunk of wall particles and the mask of those
+        // within h; None when the chunk holds none, which skips the kernel.
+        let wall_chunk = |xi: Vec2, base: usize, valid: Pack| {
+            let o = &bnd.lanes;
+            let dx = Pack::splat(xi.x) - lane(&o.x, base);
+            let dy = Pack::splat(xi.y) - lane(&o.y, base);
+            let ok = valid & (dx * dx + dy * dy).simd_lt(h2);
+            if ok.to_bitmask() == 0 {
+                return None;
+            }
+            Some((ok, values(dx, dy, ok.select(lane(&o.m, base), Pack::ZERO))))
         };
         self.blocks
             .par_iter_mut()
@@ -219,33 +212,78 @@ impl PairLists {
                 block.f.clear();
                 block.start.push(0);
                 let mut wall_hits = 0u64;
-                let mut staging = Staging::default();
                 let out = density.iter_mut().zip(alpha.iter_mut());
                 for (k, ((rho, a), ws)) in out.zip(sums.iter_mut()).enumerate() {
                     let i = block.first + k;
                     let xi = Vec2::new(fl.x[i], fl.y[i]);
-                    let (mut sx, mut sy, mut sq, mut sw) =
-                        (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
-                    for r in grid.neighbour_ranges(xi) {
+                    let ranges = grid.neighbour_ranges(xi);
+                    let st = &mut block.scratch;
+                    st.reserve(ranges.iter().map(|r| r.len()).sum());
+                    // Stage 1: the candidates closer than h (i itself left out),
+                    // compacted with their offsets and masses.
+                    let first = st.len;
+                    let mut at = first;
+                    for r in ranges {
                         for_each_chunk(r, |base, valid| {
-                            let Some((ok, w, gx, gy, f)) = chunk(xi, fl, base, valid, Some(i))
-                            else {
+                            let dx = Pack::splat(xi.x) - lane(&fl.x, base);
+                            let dy = Pack::splat(xi.y) - lane(&fl.y, base);
+                            let skip = Pack::splat(lane_in_chunk(i, base));
+                            let near =
+                                valid & (dx * dx + dy * dy).simd_lt(h2) & lanes_index.simd_ne(skip);
+                            let mut bits = near.to_bitmask();
+                            if bits == 0 {
                                 return;
-                            };
-                            // Masked lanes are zero: they add nothing.
-                            sw += w;
-                            sx += gx;
-                            sy += gy;
-                            sq += gx * gx + gy * gy;
-                            staging.push(block, base, ok.to_bitmask(), [gx, gy, w, f]);
+                            }
+                            let (dx, dy) = (dx.to_array(), dy.to_array());
+                            while bits != 0 {
+                                let l = bits.trailing_zeros() as usize;
+                                bits &= bits - 1;
+                                st.j[at] = (base + l) as u32;
+                                st.dx[at] = dx[l];
+                                st.dy[at] = dy[l];
+                                st.m[at] = fl.m[base + l];
+                                at += 1;
+                            }
                         });
                     }
+                    // The last pack's padding lanes: no mass, so no value.
+                    for t in at..first + (at - first).next_multiple_of(LANES) {
+                        st.dx[t] = 0.0;
+                        st.dy[t] = 0.0;
+                        st.m[t] = 0.0;
+                    }
+                    // Stage 2: the kernel on the compacted lanes, eight at a
+                    // time, its values stored as vectors. It ran on every
+                    // candidate lane of the cell rows (a third of them
+                    // neighbours), its values stored lane by lane: 5% more
+                    // instructions per DFSPH step (docs/sph-perf-notes.md).
+                    let (mut sx, mut sy, mut sq, mut sw) =
+                        (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
+                    for base in (first..at).step_by(LANES) {
+                        let (w, gx, gy, f) =
+                            values(lane(&st.dx, base), lane(&st.dy, base), lane(&st.m, base));
+                        // Padding lanes are zero: they add nothing.
+                        sw += w;
+                        sx += gx;
+                        sy += gy;
+                        sq += gx * gx + gy * gy;
+                        st.w[base..base + LANES].copy_from_slice(&w.to_array());
+                        st.f[base..base + LANES].copy_from_slice(&f.to_array());
+                        let (gx, gy) = (gx.to_array(), gy.to_array());
+                        let g2 = &mut st.g[2 * base..2 * (base + LANES)];
+                        for l in 0..LANES {
+                            g2[2 * l] = gx[l];
+                            g2[2 * l + 1] = gy[l];
+                        }
+                    }
+                    st.len = at;
                     let (sx, sy, sq, sw) = (total(sx), total(sy), total(sq), total(sw));
                     // Some of this particle's pairs may still be staged: its end
-                    // counts them. The staging is copied to the lists when it
-                    // fills and at the block's end, not once per particle (that
-                    // was 3% of a DFSPH step in memmove).
-                    block.start.push((block.j.len() + staging.len) as u32);
+                    // counts them.
+                    block.start.push((block.j.len() + at) as u32);
+                    if at >= FLUSH {
+                        block.flush();
+                    }
                     let (mut bx, mut by, mut bw, mut bf) =
                         (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
                     // `if let`, not `flatten`: the flattened iterator moved the
@@ -253,9 +291,7 @@ impl PairLists {
                     if let Some(ranges) = bnd.ranges_near(xi) {
                         for r in ranges {
                             for_each_chunk(r, |base, valid| {
-                                let Some((ok, w, gx, gy, f)) =
-                                    chunk(xi, &bnd.lanes, base, valid, None)
-                                else {
+                                let Some((ok, (w, gx, gy, f))) = wall_chunk(xi, base, valid) else {
                                     return;
                                 };
                                 bx += gx;
@@ -283,7 +319,7 @@ impl PairLists {
                     };
                     *rho = density;
                 }
-                staging.flush(block);
+                block.flush();
                 block.wall_pairs = wall_hits;
             });
         self.fluid_pairs = self.blocks.iter().map(|b| b.j.len() as u64).sum();
@@ -432,9 +468,9 @@ pub(super) fn viscous_sums(
 /// absolute index as f32, compared before, is inexact above 2²⁴ (16.7 M
 /// particles), where a particle could miss itself or drop a neighbour.
 #[inline(always)]
-fn lane_in_chunk(i: Option<usize>, base: usize) -> f32 {
+fn lane_in_chunk(i: usize, base: usize) -> f32 {
     // A particle before `base` wraps to a huge offset.
-    let l = i.map_or(usize::MAX, |i| i.wrapping_sub(base));
+    let l = i.wrapping_sub(base);
     if l < LANES { l as f32 } else { -1.0 }
 }
 
@@ -449,11 +485,10 @@ mod tests {
         let base = 1 << 24;
         assert_eq!((base as f32) + 1.0, (base + 1) as f32, "the f32 collision");
         for l in 0..LANES {
-            assert_eq!(lane_in_chunk(Some(base + l), base), l as f32);
+            assert_eq!(lane_in_chunk(base + l, base), l as f32);
         }
-        assert_eq!(lane_in_chunk(Some(base + LANES), base), -1.0);
-        assert_eq!(lane_in_chunk(Some(base - 1), base), -1.0);
-        assert_eq!(lane_in_chunk(None, base), -1.0);
+        assert_eq!(lane_in_chunk(base + LANES, base), -1.0);
+        assert_eq!(lane_in_chunk(base - 1, base), -1.0);
     }
 
     /// Every list length (each remainder of the four-pair steps), against f64 sums.

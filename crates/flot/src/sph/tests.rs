@@ -353,6 +353,122 @@ fn staged_force_pass_matches_brute_force() {
 }
 
 #[test]
+fn dfsph_lists_match_brute_force() {
+    // The two-stage list build (the candidates compacted, then the kernel on
+    // them; flushed to the lists every few hundred pairs) against every pair
+    // in f64: the neighbours, their values, density and the factor α, on the
+    // random scene's irregular start, with a smoothing ratio of 5 (about 80
+    // neighbours, four times the usual) so that the scratch must grow.
+    let mut scene = Scene::builtin("random").expect("built-in scene");
+    scene.set_path("solver.method", "dfsph").expect("valid");
+    scene
+        .set_path("solver.smoothing_ratio", "5")
+        .expect("valid");
+    let mut s = SphSolver::new(&scene).expect("builds");
+    let k = CubicSpline::new(s.params.support_radius());
+    s.neighbourhood(&k);
+    let n = s.x.len();
+    let (h, m) = (f64::from(k.support()), &s.lanes.m[..n]);
+    let l = 0.5 * h;
+    let eta2 = 0.01 * l * l;
+    let x: Vec<[f64; 2]> = (0..n)
+        .map(|i| [f64::from(s.lanes.x[i]), f64::from(s.lanes.y[i])])
+        .collect();
+    let nb = s.boundary.x.len();
+    let walls: Vec<([f64; 2], f64)> = (0..nb)
+        .map(|b| {
+            let p = s.boundary.x[b];
+            (
+                [f64::from(p.x), f64::from(p.y)],
+                f64::from(s.boundary.lanes.m[b]),
+            )
+        })
+        .collect();
+    // Per pair: j, mW, m∇W (x, y), m(x·∇W)/(r² + η²).
+    let values = |xi: [f64; 2], xj: [f64; 2], mj: f64| {
+        let (dx, dy) = (xi[0] - xj[0], xi[1] - xj[1]);
+        let r2 = dx * dx + dy * dy;
+        let r = r2.sqrt();
+        let g = if r2 > 1e-12 * h * h {
+            mj * f64::from(k.dw(r as f32)) / r
+        } else {
+            0.0
+        };
+        (r2 < h * h).then(|| {
+            [
+                mj * f64::from(k.w(r as f32)),
+                g * dx,
+                g * dy,
+                g * r2 / (r2 + eta2),
+            ]
+        })
+    };
+    let mut listed = vec![Vec::new(); n];
+    s.lists.map(&mut listed, |_, p, _| {
+        (0..p.j.len())
+            .map(|q| (p.j[q], [p.w[q], p.g[2 * q], p.g[2 * q + 1], p.f[q]]))
+            .collect::<Vec<_>>()
+    });
+    let mut most = 0;
+    for i in 0..n {
+        let mut want: Vec<(u32, [f64; 4])> = (0..n)
+            .filter(|&j| j != i)
+            .filter_map(|j| values(x[i], x[j], f64::from(m[j])).map(|v| (j as u32, v)))
+            .collect();
+        let mut got = listed[i].clone();
+        got.sort_by_key(|e| e.0);
+        want.sort_by_key(|e| e.0);
+        most = most.max(got.len());
+        let (gj, wj): (Vec<u32>, Vec<u32>) = (
+            got.iter().map(|e| e.0).collect(),
+            want.iter().map(|e| e.0).collect(),
+        );
+        assert_eq!(gj, wj, "particle {i}: neighbours");
+        let scale = want
+            .iter()
+            .map(|e| e.1[0].abs() + e.1[1].abs() + e.1[2].abs())
+            .fold(0.0, f64::max);
+        for (g, w) in got.iter().zip(&want) {
+            for c in 0..4 {
+                assert!(
+                    (f64::from(g.1[c]) - w.1[c]).abs() < 1e-4 * scale,
+                    "particle {i}, pair {}, value {c}: {} against {}",
+                    g.0,
+                    g.1[c],
+                    w.1[c]
+                );
+            }
+        }
+        // Density and α (Bender & Koschier 2017, eq. 11), walls included.
+        let (mut rho, mut grad, mut sq) = (f64::from(m[i]) * f64::from(k.w(0.0)), [0.0f64; 2], 0.0);
+        for (_, v) in &want {
+            rho += v[0];
+            grad = [grad[0] + v[1], grad[1] + v[2]];
+            sq += v[1] * v[1] + v[2] * v[2];
+        }
+        for &(xb, mb) in &walls {
+            if let Some(v) = values(x[i], xb, mb) {
+                rho += v[0];
+                grad = [grad[0] + v[1], grad[1] + v[2]];
+            }
+        }
+        let alpha = rho / (grad[0] * grad[0] + grad[1] * grad[1] + sq);
+        let rel = |a: f32, b: f64| (f64::from(a) - b).abs() / b.abs();
+        assert!(
+            rel(s.density[i], rho) < 1e-5,
+            "particle {i}: density {} against {rho}",
+            s.density[i]
+        );
+        assert!(
+            rel(s.alpha[i], alpha) < 1e-3,
+            "particle {i}: α {} against {alpha}",
+            s.alpha[i]
+        );
+    }
+    assert!(most > 60, "at most {most} neighbours");
+}
+
+#[test]
 fn same_seed_gives_identical_output() {
     let run = || {
         let mut s = sim("random", &[]);

@@ -50,59 +50,31 @@ struct Block {
     scratch: Scratch,
 }
 
-/// A block's pairs since its last flush to the lists, built in two stages
-/// ([`PairLists::build`]): the candidates closer than h compacted with their
-/// offsets and masses (`dx`, `dy`, `m`, `j`), then the kernel on the compacted
-/// lanes, eight at a time, into `g`, `w` and `f`. Kept with the block, so the
-/// build allocates nothing once the buffers have grown to the largest
-/// neighbourhood.
+/// A block's build scratch for one particle ([`PairLists::build`]): its
+/// candidates closer than h compacted with their offsets and masses, the
+/// kernel's input, padded to a pack. Kept with the block, so the build
+/// allocates nothing once it has grown to the largest neighbourhood.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
-    /// Pairs staged (the rest is room for the next particle).
-    len: usize,
     dx: Vec<f32>,
     dy: Vec<f32>,
     m: Vec<f32>,
-    j: Vec<u32>,
-    /// mⱼ∇W, x and y interleaved as in [`Pairs::g`].
-    g: Vec<f32>,
-    w: Vec<f32>,
-    f: Vec<f32>,
 }
 
-/// Staged pairs above which a block's scratch is copied to its lists (per
-/// particle, the copies were 3% of a DFSPH step in memmove).
-const FLUSH: usize = 256;
-
 impl Scratch {
-    /// Room for `more` pairs past the staged ones, and a pack of padding.
+    /// Room for `candidates` pairs and a pack of padding.
     #[inline(always)]
-    fn reserve(&mut self, more: usize) {
-        let need = self.len + more + LANES;
-        if self.j.len() < need {
+    fn reserve(&mut self, candidates: usize) {
+        let need = candidates + LANES;
+        if self.m.len() < need {
             self.dx.resize(need, 0.0);
             self.dy.resize(need, 0.0);
             self.m.resize(need, 0.0);
-            self.j.resize(need, 0);
-            self.g.resize(2 * need, 0.0);
-            self.w.resize(need, 0.0);
-            self.f.resize(need, 0.0);
         }
     }
 }
 
 impl Block {
-    /// Appends the staged pairs to the lists.
-    fn flush(&mut self) {
-        let n = self.scratch.len;
-        let s = &mut self.scratch;
-        self.j.extend_from_slice(&s.j[..n]);
-        self.g.extend_from_slice(&s.g[..2 * n]);
-        self.w.extend_from_slice(&s.w[..n]);
-        self.f.extend_from_slice(&s.f[..n]);
-        s.len = 0;
-    }
-
     #[inline(always)]
     fn pairs(&self, k: usize) -> Pairs<'_> {
         let r = self.start[k] as usize..self.start[k + 1] as usize;
@@ -220,9 +192,10 @@ impl PairLists {
                     let st = &mut block.scratch;
                     st.reserve(ranges.iter().map(|r| r.len()).sum());
                     // Stage 1: the candidates closer than h (i itself left out),
-                    // compacted with their offsets and masses.
-                    let first = st.len;
-                    let mut at = first;
+                    // compacted: their indices into the list, their offsets and
+                    // masses into the scratch.
+                    let start = block.j.len();
+                    let mut at = 0;
                     for r in ranges {
                         for_each_chunk(r, |base, valid| {
                             let dx = Pack::splat(xi.x) - lane(&fl.x, base);
@@ -238,7 +211,7 @@ impl PairLists {
                             while bits != 0 {
                                 let l = bits.trailing_zeros() as usize;
                                 bits &= bits - 1;
-                                st.j[at] = (base + l) as u32;
+                                block.j.push((base + l) as u32);
                                 st.dx[at] = dx[l];
                                 st.dy[at] = dy[l];
                                 st.m[at] = fl.m[base + l];
@@ -247,19 +220,25 @@ impl PairLists {
                         });
                     }
                     // The last pack's padding lanes: no mass, so no value.
-                    for t in at..first + (at - first).next_multiple_of(LANES) {
+                    let padded = at.next_multiple_of(LANES);
+                    for t in at..padded {
                         st.dx[t] = 0.0;
                         st.dy[t] = 0.0;
                         st.m[t] = 0.0;
                     }
                     // Stage 2: the kernel on the compacted lanes, eight at a
-                    // time, its values stored as vectors. It ran on every
+                    // time, its values stored into the lists as vectors (the
+                    // padding cut off after; appending each pack's real lanes
+                    // instead made the build 10% slower). It ran on every
                     // candidate lane of the cell rows (a third of them
                     // neighbours), its values stored lane by lane: 5% more
                     // instructions per DFSPH step (docs/sph-perf-notes.md).
+                    block.w.resize(start + padded, 0.0);
+                    block.f.resize(start + padded, 0.0);
+                    block.g.resize(2 * (start + padded), 0.0);
                     let (mut sx, mut sy, mut sq, mut sw) =
                         (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
-                    for base in (first..at).step_by(LANES) {
+                    for base in (0..at).step_by(LANES) {
                         let (w, gx, gy, f) =
                             values(lane(&st.dx, base), lane(&st.dy, base), lane(&st.m, base));
                         // Padding lanes are zero: they add nothing.
@@ -267,23 +246,21 @@ impl PairLists {
                         sx += gx;
                         sy += gy;
                         sq += gx * gx + gy * gy;
-                        st.w[base..base + LANES].copy_from_slice(&w.to_array());
-                        st.f[base..base + LANES].copy_from_slice(&f.to_array());
+                        let to = start + base;
+                        block.w[to..to + LANES].copy_from_slice(&w.to_array());
+                        block.f[to..to + LANES].copy_from_slice(&f.to_array());
                         let (gx, gy) = (gx.to_array(), gy.to_array());
-                        let g2 = &mut st.g[2 * base..2 * (base + LANES)];
+                        let g2 = &mut block.g[2 * to..2 * (to + LANES)];
                         for l in 0..LANES {
                             g2[2 * l] = gx[l];
                             g2[2 * l + 1] = gy[l];
                         }
                     }
-                    st.len = at;
+                    block.w.truncate(start + at);
+                    block.f.truncate(start + at);
+                    block.g.truncate(2 * (start + at));
                     let (sx, sy, sq, sw) = (total(sx), total(sy), total(sq), total(sw));
-                    // Some of this particle's pairs may still be staged: its end
-                    // counts them.
-                    block.start.push((block.j.len() + at) as u32);
-                    if at >= FLUSH {
-                        block.flush();
-                    }
+                    block.start.push((start + at) as u32);
                     let (mut bx, mut by, mut bw, mut bf) =
                         (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
                     // `if let`, not `flatten`: the flattened iterator moved the
@@ -319,7 +296,6 @@ impl PairLists {
                     };
                     *rho = density;
                 }
-                block.flush();
                 block.wall_pairs = wall_hits;
             });
         self.fluid_pairs = self.blocks.iter().map(|b| b.j.len() as u64).sum();

@@ -355,8 +355,7 @@ fn staged_force_pass_matches_brute_force() {
 #[test]
 fn dfsph_lists_match_brute_force() {
     // The two-stage list build (the candidates compacted, then the kernel on
-    // them; flushed to the lists every few hundred pairs) against every pair
-    // in f64: the neighbours, their values, density and the factor α, on the
+    // them in packs, the last one padded) against every pair in f64: the neighbours, their values, density and the factor α, on the
     // random scene's irregular start, with a smoothing ratio of 5 (about 80
     // neighbours, four times the usual) so that the scratch must grow.
     let mut scene = Scene::builtin("random").expect("built-in scene");

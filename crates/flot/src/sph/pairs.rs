@@ -231,8 +231,9 @@ impl PairLists {
                     // padding cut off after; appending each pack's real lanes
                     // instead made the build 10% slower). It ran on every
                     // candidate lane of the cell rows (a third of them
-                    // neighbours), its values stored lane by lane: 5% more
-                    // instructions per DFSPH step (docs/sph-perf-notes.md).
+                    // neighbours), its values stored lane by lane: 2.5% more
+                    // instructions per DFSPH step (8 417 against 8 210 per
+                    // particle-step, docs/sph-perf-notes.md).
                     block.w.resize(start + padded, 0.0);
                     block.f.resize(start + padded, 0.0);
                     block.g.resize(2 * (start + padded), 0.0);

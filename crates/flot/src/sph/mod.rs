@@ -282,16 +282,11 @@ fn summation_density<K: Kernel>(
     periodic: Option<&Periodic>,
     density: &mut Vec<f32>,
 ) -> PairCount {
-    let w0 = k.w(0.0);
-    // The self term mᵢW(0) first, then the pairs and the walls.
+    // Zero, then the pairs with the self term mᵢW(0) (`Summation::own`), then
+    // the walls. The self term was a pass of its own, which read every
+    // record for its mass: 0.12 ms of a 10.9 ms step at 100k (one thread).
     density.clear();
-    density.par_extend(
-        verlet
-            .rec
-            .par_iter()
-            .with_min_len(MIN_CHUNK)
-            .map(|r| r[field::M] * w0),
-    );
+    density.resize(verlet.rec.len(), 0.0);
     // W of particle i's neighbours at offsets (dx, dy) (of either width),
     // masked to real neighbours, and the mask.
     fn kernel_at<L: Lane, K: Kernel>(k: &K, dx: L, dy: L, valid: L) -> (L, L) {
@@ -315,7 +310,11 @@ fn summation_density<K: Kernel>(
     };
     /// ρᵢ += mⱼW, ρⱼ += mᵢW over list pairs.
     #[derive(Clone, Copy)]
-    struct Summation<K>(K);
+    struct Summation<K> {
+        k: K,
+        /// W(0).
+        w0: f32,
+    }
     impl<K: Kernel> ListTerm<1> for Summation<K> {
         #[inline(always)]
         fn eval<L: Lane>(
@@ -328,11 +327,22 @@ fn summation_density<K: Kernel>(
             let nb = L::gather_records(rec, js);
             let dx = L::splat(me[field::X]) - nb[field::X];
             let dy = L::splat(me[field::Y]) - nb[field::Y];
-            let (w, ok) = kernel_at(&self.0, dx, dy, valid);
+            let (w, ok) = kernel_at(&self.k, dx, dy, valid);
             ([w * nb[field::M]], [w * L::splat(me[field::M])], ok)
         }
+        #[inline(always)]
+        fn own(&self, me: &Record) -> [f32; 1] {
+            [me[field::M] * self.w0]
+        }
     }
-    let fluid = verlet.symmetric_pass(bands, [&mut density[..]], &Summation(*k));
+    let fluid = verlet.symmetric_pass(
+        bands,
+        [&mut density[..]],
+        &Summation {
+            k: *k,
+            w0: k.w(0.0),
+        },
+    );
     // Σ m_b W_ib over one-sided neighbours `o` (walls, periodic images) in
     // `ranges` of particle i, and how many there were.
     // Called only where there are ranges: the closure is compiled out of line,
@@ -398,7 +408,7 @@ fn tait_pressure(
     rec: &mut [Record],
     periodic: Option<&mut Periodic>,
 ) {
-    let (rho0, b, gamma) = (p.rest_density, p.stiffness(), p.gamma);
+    let (inv_rho0, b, gamma) = (1.0 / p.rest_density, p.stiffness(), p.gamma);
     let clamp = p.negative_pressure == NegativePressure::Clamp;
     // (ρ/ρ₀)^γ by multiplications for the usual γ = 7: powf was 5% of a step.
     let tait_power = |x: f32| {
@@ -416,13 +426,16 @@ fn tait_pressure(
         .zip(rec.par_iter_mut())
         .with_min_len(MIN_CHUNK)
         .for_each(|((pr, &rho), rec)| {
-            let mut pi = b * (tait_power(rho / rho0) - 1.0);
+            // One division, not three (ρ/ρ₀, p/ρ², 1/ρ): the density phase
+            // 3.78–3.80 → 3.72–3.73 ms at 100k, one thread (2026-12-22).
+            let inv_rho = 1.0 / rho;
+            let mut pi = b * (tait_power(rho * inv_rho0) - 1.0);
             if clamp {
                 pi = pi.max(0.0);
             }
             *pr = pi;
-            rec[field::P_OVER_RHO2] = pi / (rho * rho);
-            rec[field::INV_RHO] = 1.0 / rho;
+            rec[field::P_OVER_RHO2] = pi * inv_rho * inv_rho;
+            rec[field::INV_RHO] = inv_rho;
             rec[field::RHO] = rho;
         });
     if let Some(per) = periodic {
@@ -1018,13 +1031,16 @@ impl SphSolver {
     /// Steps 1–2 of WCSPH in one pass over the particles: v ← v + dt (g +
     /// interaction), the predicted positions x* = x + v·dt (the seed's
     /// "PredictedPositions", wrapped into [0, width) when the domain is periodic
-    /// in x), and the records of x*, v and m that the list passes read, in the
-    /// particles' current order. Returns whether the neighbour list is stale:
+    /// in x), and the records' x* and v that the list passes read (their masses
+    /// are set at the build), in the particles' current order. Returns whether
+    /// the neighbour list is stale:
     /// some particle moved more than half the skin since its build (or it is
     /// invalid). These were four passes (gravity, prediction, the stale test,
     /// the records): at 100k on one thread 0.53 ms, the one pass 0.50 ms, and
     /// the integration at the end of the step (which reads x, v and ρ again)
     /// went from 1.02 to 0.75 ms with it (2026-12-22, alternated runs).
+    /// Writing the records' first halves only, not whole records (re-reading
+    /// their other fields and the mass): 0.44 → 0.375 ms.
     fn external_forces_and_predict(&mut self, dt: f32) -> bool {
         let g = self.gravity_now();
         let width = self.periodic.as_ref().map(|_| self.domain.width);
@@ -1032,7 +1048,7 @@ impl SphSolver {
         let n = self.x.len();
         let s = &mut *self;
         s.x_pred.resize(n, Vec2::ZERO);
-        let (x, v, m, xp, forces) = (&s.x, &mut s.v, &s.mass, &mut s.x_pred, &s.forces);
+        let (x, v, xp, forces) = (&s.x, &mut s.v, &mut s.x_pred, &s.forces);
         let (rec, at) = s.verlet.records_and_build_positions(n);
         let invalid = at.is_none();
         s.counters.time(0, || {
@@ -1058,7 +1074,9 @@ impl SphSolver {
                             p = wrap_x(p, w);
                         }
                         *pi = p;
-                        *r = [p.x, p.y, vi.x, vi.y, r[4], r[5], m[i], r[7]];
+                        // The first half only: the rest is the pressure's
+                        // (after this pass) and the mass, set at the build.
+                        r[..4].copy_from_slice(&[p.x, p.y, vi.x, vi.y]);
                         moved |= at.is_some_and(|at| (p - at[i]).length_squared() > limit);
                     }
                     moved

@@ -97,6 +97,9 @@ pub(super) trait ListTerm<const N: usize>: Sync + Copy {
         js: &[u32],
         valid: L,
     ) -> ([L; N], [L; N], L);
+    /// What the particle with record `me` adds to itself, once (the self
+    /// term of a sum).
+    fn own(&self, me: &Record) -> [f32; N];
 }
 
 impl VerletList {
@@ -185,7 +188,8 @@ impl VerletList {
     /// `out[k][j]` (Newton's third law: each pair once), in bands
     /// ([`for_each_band`]: the order of the additions, hence the result, does
     /// not depend on the thread count). Entries of `out` are added to, not
-    /// overwritten. Returns the number of pairs counted.
+    /// overwritten; each particle's [`ListTerm::own`] is added with its pairs.
+    /// Returns the number of pairs counted.
     pub fn symmetric_pass<const N: usize>(
         &self,
         bands: &[Band],
@@ -214,8 +218,9 @@ impl VerletList {
                     }
                     count += pairs_in(ok.bitmask());
                 }
+                let own = term.own(&me);
                 for f in 0..N {
-                    view[f][i - off] += acc[f].sum();
+                    view[f][i - off] += own[f] + acc[f].sum();
                 }
             }
             pairs.fetch_add(count, std::sync::atomic::Ordering::Relaxed);

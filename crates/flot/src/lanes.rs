@@ -36,6 +36,7 @@ pub trait Lane:
     + std::ops::Add<Output = Self>
     + std::ops::Sub<Output = Self>
     + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
     + std::ops::Neg<Output = Self>
     + std::ops::BitAnd<Output = Self>
     + std::ops::AddAssign
@@ -315,9 +316,22 @@ pub fn for_each_chunk(range: Range<usize>, mut f: impl FnMut(usize, Pack)) {
 /// result does not depend on the number of threads.
 pub fn for_each_band<T: Send, const N: usize>(
     bands: &[Band],
-    mut acc: [&mut [T]; N],
+    acc: [&mut [T]; N],
     f: impl Fn(usize, &Band, [&mut [T]; N]) + Sync,
 ) {
+    let mut none = vec![(); bands.len()];
+    for_each_band_with(bands, acc, &mut none, |b, band, views, _| f(b, band, views));
+}
+
+/// [`for_each_band`] with `own[b]`, band b's own state (`own` has one entry
+/// per band), handed to `f` mutably as its fourth argument.
+pub fn for_each_band_with<T: Send, E: Send, const N: usize>(
+    bands: &[Band],
+    mut acc: [&mut [T]; N],
+    own: &mut [E],
+    f: impl Fn(usize, &Band, [&mut [T]; N], &mut E) + Sync,
+) {
+    assert_eq!(own.len(), bands.len(), "one state per band");
     for parity in 0..2 {
         let mine: Vec<(usize, &Band)> = bands.iter().enumerate().skip(parity).step_by(2).collect();
         let mut splits = acc
@@ -331,9 +345,11 @@ pub fn for_each_band<T: Send, const N: usize>(
                     .map(|it| it.next().expect("one view per band"))
             })
             .collect();
+        let states: Vec<&mut E> = own.iter_mut().skip(parity).step_by(2).collect();
         mine.into_par_iter()
             .zip(views)
-            .for_each(|((b, band), view)| f(b, band, view));
+            .zip(states)
+            .for_each(|(((b, band), view), state)| f(b, band, view, state));
     }
 }
 

@@ -302,18 +302,14 @@ fn summation_density<K: Kernel>(
         let r = r2.sqrt();
         (ok.select(k.w_pack(r), L::ZERO), ok)
     }
-    let kernel = |i: usize, base: usize, valid: Pack, o: &Lanes| {
-        let me = &verlet.rec[i];
-        let dx = Pack::splat(me[field::X]) - lane(&o.x, base);
-        let dy = Pack::splat(me[field::Y]) - lane(&o.y, base);
-        kernel_at(k, dx, dy, valid)
-    };
     /// ρᵢ += mⱼW, ρⱼ += mᵢW over list pairs.
     #[derive(Clone, Copy)]
     struct Summation<K> {
         k: K,
         /// W(0).
         w0: f32,
+        /// r² below which a pair has no direction (as in [`ForceTerm`]).
+        r2_min: f32,
     }
     impl<K: Kernel> ListTerm<1> for Summation<K> {
         #[inline(always)]
@@ -323,12 +319,24 @@ fn summation_density<K: Kernel>(
             rec: &[Record],
             js: &[u32],
             valid: L,
-        ) -> ([L; 1], [L; 1], L) {
+        ) -> ([L; 1], [L; 1], L, L) {
             let nb = L::gather_records(rec, js);
             let dx = L::splat(me[field::X]) - nb[field::X];
             let dy = L::splat(me[field::Y]) - nb[field::Y];
             let (w, ok) = kernel_at(&self.k, dx, dy, valid);
-            ([w * nb[field::M]], [w * L::splat(me[field::M])], ok)
+            // The force pass's kernel factor (dW/dr)/r, kept in the list
+            // ([`StagedTerm::KEPT`]): here r is at hand and the division is
+            // off the sum's chain; in the force pass it was the estimate of
+            // 1/r, its Newton step and dW/dr, some twenty instructions of a
+            // chunk's two hundred. At 100k, one thread, alternated (Zen 3
+            // VM, 2026-12-22): forces 5.5–5.6 → 4.37–4.46 ms, density 3.9 →
+            // 4.3 ms, 9.1–9.3 → 9.7–9.9 M particle-steps/s. The same pairs:
+            // r ≈ 0 (a padding lane, or coincident particles) has no direction.
+            let r2 = dx * dx + dy * dy;
+            let r = r2.sqrt();
+            let dir = valid & L::splat(self.r2_min).lt(r2);
+            let g = dir.select(self.k.dw_pack(r) / r, L::ZERO);
+            ([w * nb[field::M]], [w * L::splat(me[field::M])], ok, g)
         }
         #[inline(always)]
         fn own(&self, me: &Record) -> [f32; 1] {
@@ -341,8 +349,15 @@ fn summation_density<K: Kernel>(
         &Summation {
             k: *k,
             w0: k.w(0.0),
+            r2_min: R2_MIN * k.support() * k.support(),
         },
     );
+    let kernel = |i: usize, base: usize, valid: Pack, o: &Lanes| {
+        let me = &verlet.rec[i];
+        let dx = Pack::splat(me[field::X]) - lane(&o.x, base);
+        let dy = Pack::splat(me[field::Y]) - lane(&o.y, base);
+        kernel_at(k, dx, dy, valid)
+    };
     // Σ m_b W_ib over one-sided neighbours `o` (walls, periodic images) in
     // `ranges` of particle i, and how many there were.
     // Called only where there are ranges: the closure is compiled out of line,
@@ -475,6 +490,10 @@ struct PairTerm<L> {
     r2: L,
 }
 
+/// Pairs closer than √(this)·h have no direction: their kernel factor
+/// (dW/dr)/r is taken as zero.
+const R2_MIN: f32 = 1e-12;
+
 #[derive(Clone, Copy)]
 struct ForceTerm<'a, K> {
     /// By value, as are the constants below: a pass copies the term into a
@@ -498,7 +517,7 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
         ForceTerm {
             k: *k,
             rec,
-            r2_min: 1e-12 * h * h,
+            r2_min: R2_MIN * h * h,
             h2: Pack::splat(h * h),
             eta2: 0.01 * l * l,
             // Π uses 1/ρ̄ᵢⱼ = 2/(ρᵢ + ρⱼ), taken as ½(1/ρᵢ + 1/ρⱼ): equal to O((Δρ/ρ)²),
@@ -566,15 +585,28 @@ impl<'a, K: Kernel> ForceTerm<'a, K> {
     /// velocities `xv` (x, y, vx, vy) only.
     #[inline(always)]
     fn geometry<L: Lane>(&self, me: &Record, valid: L, xv: [L; 4]) -> PairGeometry<L> {
+        self.geometry_with(me, xv, |r2| {
+            // One mask, on the kernel factor g, which every term carries: lanes
+            // outside the range or at r ≈ 0 (non-finite g) become zero; beyond the
+            // support dW/dr is already zero.
+            let ok = valid & L::splat(self.r2_min).lt(r2);
+            let inv_r = rsqrt(r2);
+            ok.select(self.k.dw_pack(r2 * inv_r) * inv_r, L::ZERO)
+        })
+    }
+
+    /// [`ForceTerm::geometry`] with the kernel factor g from `g(r²)`.
+    #[inline(always)]
+    fn geometry_with<L: Lane>(
+        &self,
+        me: &Record,
+        xv: [L; 4],
+        g: impl FnOnce(L) -> L,
+    ) -> PairGeometry<L> {
         let dx = L::splat(me[field::X]) - xv[0];
         let dy = L::splat(me[field::Y]) - xv[1];
         let r2 = dx * dx + dy * dy;
-        // One mask, on the kernel factor g, which every term carries: lanes
-        // outside the range or at r ≈ 0 (non-finite g) become zero; beyond the
-        // support dW/dr is already zero.
-        let ok = valid & L::splat(self.r2_min).lt(r2);
-        let inv_r = rsqrt(r2);
-        let g = ok.select(self.k.dw_pack(r2 * inv_r) * inv_r, L::ZERO);
+        let g = g(r2);
         let inv_d = recip(r2 + L::splat(self.eta2));
         let vx = L::splat(me[field::VX]) - xv[2];
         let vy = L::splat(me[field::VY]) - xv[3];
@@ -664,9 +696,10 @@ impl<K: Kernel> StagedTerm<2> for ForceTerm<'_, K> {
         inv_d: Half::ZERO,
         v_dot_x: Half::ZERO,
     };
+    const KEPT: bool = true;
     #[inline(always)]
-    fn first(&self, me: &Record, nb: [Half; 4]) -> Self::Stage {
-        self.list_geometry(me, nb)
+    fn first(&self, me: &Record, nb: [Half; 4], g: Half) -> Self::Stage {
+        self.geometry_with(me, nb, |_| g)
     }
     #[inline(always)]
     fn second(&self, me: &Record, s: &Self::Stage, nb: [Half; 4]) -> ([Half; 2], [Half; 2]) {
@@ -685,8 +718,10 @@ impl<K: Kernel> StagedTerm<2> for ForceTerm<'_, K> {
 impl<K: Kernel> StagedTerm<3> for ContinuityTerm<'_, K> {
     type Stage = PairGeometry<Half>;
     const EMPTY: Self::Stage = <ForceTerm<'_, K> as StagedTerm<2>>::EMPTY;
+    /// Continuity density does not run the summation pass every step.
+    const KEPT: bool = false;
     #[inline(always)]
-    fn first(&self, me: &Record, nb: [Half; 4]) -> Self::Stage {
+    fn first(&self, me: &Record, nb: [Half; 4], _: Half) -> Self::Stage {
         self.force.list_geometry(me, nb)
     }
     #[inline(always)]

@@ -28,7 +28,8 @@
 use super::MIN_CHUNK;
 use super::boundary::Boundary;
 use crate::lanes::{
-    Half, Lane, Lanes, Pack, for_each_band, for_each_chunk, gather_half, lane, other_than,
+    Half, Lane, Lanes, Pack, for_each_band, for_each_band_with, for_each_chunk, gather_half, lane,
+    other_than,
 };
 use crate::neighbours::{Band, CellGrid};
 use glam::Vec2;
@@ -60,6 +61,11 @@ struct BandList {
     start: Vec<u32>,
     /// Sorted index j of each forward neighbour.
     j: Vec<u32>,
+    /// Each listed pair's kernel factor (dW/dr)/r at the current positions,
+    /// index-aligned with `j`: written by [`VerletList::symmetric_pass`] (the
+    /// summation density), read by [`VerletList::symmetric_pass_staged`]
+    /// where its term says so ([`StagedTerm::KEPT`]).
+    g: Vec<f32>,
 }
 
 /// The neighbour list and the gather records, see the module documentation.
@@ -88,15 +94,16 @@ pub(super) struct VerletList {
 /// A symmetric pair term over list neighbours, for lanes of either width.
 pub(super) trait ListTerm<const N: usize>: Sync + Copy {
     /// What the particle with record `me` receives and what each neighbour
-    /// lane (records `rec[js[l]]`, see [`Lane::gather_records`]) receives, and
-    /// the mask of the pairs to count; `valid` marks the lanes to evaluate.
+    /// lane (records `rec[js[l]]`, see [`Lane::gather_records`]) receives,
+    /// the mask of the pairs to count, and each pair's kernel factor
+    /// (dW/dr)/r, kept for a later pass; `valid` marks the lanes to evaluate.
     fn eval<L: Lane>(
         &self,
         me: &Record,
         rec: &[Record],
         js: &[u32],
         valid: L,
-    ) -> ([L; N], [L; N], L);
+    ) -> ([L; N], [L; N], L, L);
     /// What the particle with record `me` adds to itself, once (the self
     /// term of a sum).
     fn own(&self, me: &Record) -> [f32; N];
@@ -135,6 +142,7 @@ impl VerletList {
             .for_each(|(list, band)| {
                 list.start.clear();
                 list.j.clear();
+                list.g.clear();
                 list.start.push(0);
                 for i in band.own.clone() {
                     let xi = Vec2::new(fl.x[i], fl.y[i]);
@@ -191,27 +199,30 @@ impl VerletList {
     /// overwritten; each particle's [`ListTerm::own`] is added with its pairs.
     /// Returns the number of pairs counted.
     pub fn symmetric_pass<const N: usize>(
-        &self,
+        &mut self,
         bands: &[Band],
         out: [&mut [f32]; N],
         term: &impl ListTerm<N>,
     ) -> u64 {
         let pairs = std::sync::atomic::AtomicU64::new(0);
-        for_each_band(bands, out, |b, band, mut view| {
-            let list = &self.bands[b];
+        let rec = &self.rec;
+        for_each_band_with(bands, out, &mut self.bands, |_, band, mut view, list| {
             let off = band.write.start;
             // A local copy: see `ForceTerm::k`. Once per band, with the
             // loop's other constants, rather than once per particle (through
             // a per-particle closure, its captures were reloaded and the
             // kernel's constants splatted again for every particle).
             let term = *term;
+            list.g.resize(list.j.len(), 0.0);
             let mut count = 0u64;
             for (k, i) in band.own.clone().enumerate() {
-                let me = self.rec[i];
-                let js = &list.j[list.start[k] as usize..list.start[k + 1] as usize];
+                let me = rec[i];
+                let at = list.start[k] as usize..list.start[k + 1] as usize;
+                let (js, gs) = (&list.j[at.clone()], &mut list.g[at]);
                 let mut acc = [Half::ZERO; N];
-                for j4 in js.chunks_exact(4) {
-                    let (to_i, to_j, ok) = term.eval(&me, &self.rec, j4, other_than(j4, i));
+                for (j4, g4) in js.chunks_exact(4).zip(gs.chunks_exact_mut(4)) {
+                    let (to_i, to_j, ok, g) = term.eval(&me, rec, j4, other_than(j4, i));
+                    g4.copy_from_slice(&g.to_array());
                     for f in 0..N {
                         acc[f] += to_i[f];
                         to_j[f].each(|l, x| view[f][j4[l] as usize - off] += x);
@@ -248,6 +259,10 @@ impl VerletList {
     /// 6.6–7.0 → 5.8–6.1 ms (summation), 7.57–7.58 → 6.87–6.89 ms
     /// (continuity); bit-identical. The scatter as a third stage was slower
     /// (5.82–5.85 → 5.99–6.16 ms).
+    ///
+    /// A term with [`StagedTerm::KEPT`] takes each pair's kernel factor from
+    /// the list, where the summation pass left it (the list's indexing panics
+    /// if no summation has run since the build).
     pub fn symmetric_pass_staged<const N: usize, T: StagedTerm<N>>(
         &self,
         bands: &[Band],
@@ -263,11 +278,22 @@ impl VerletList {
             let mut staged = [T::EMPTY; STAGE_BLOCK];
             for (k, i) in band.own.clone().enumerate() {
                 let me = self.rec[i];
-                let js = &list.j[list.start[k] as usize..list.start[k + 1] as usize];
+                let at = list.start[k] as usize..list.start[k + 1] as usize;
+                let js = &list.j[at.clone()];
+                let gs = if T::KEPT { &list.g[at] } else { &[][..] };
                 let mut acc = [Half::ZERO; N];
-                for block in js.chunks(4 * STAGE_BLOCK) {
-                    for (s, j4) in staged.iter_mut().zip(block.chunks_exact(4)) {
-                        *s = term.first(&me, gather_half(&self.rec, j4, 0));
+                for (b0, block) in (0..)
+                    .step_by(4 * STAGE_BLOCK)
+                    .zip(js.chunks(4 * STAGE_BLOCK))
+                {
+                    for (c, (s, j4)) in staged.iter_mut().zip(block.chunks_exact(4)).enumerate() {
+                        let g = if T::KEPT {
+                            let g4 = &gs[b0 + 4 * c..b0 + 4 * c + 4];
+                            Half::from([g4[0], g4[1], g4[2], g4[3]])
+                        } else {
+                            Half::ZERO
+                        };
+                        *s = term.first(&me, gather_half(&self.rec, j4, 0), g);
                     }
                     for (s, j4) in staged.iter().zip(block.chunks_exact(4)) {
                         let (to_i, to_j) = term.second(&me, s, gather_half(&self.rec, j4, 1));
@@ -303,9 +329,14 @@ pub(super) trait StagedTerm<const N: usize>: Sync + Copy {
     type Stage: Copy;
     /// A placeholder stage.
     const EMPTY: Self::Stage;
+    /// Whether the first stage takes each pair's kernel factor (dW/dr)/r as
+    /// the summation pass kept it (which must then have run at the same
+    /// positions); otherwise it is handed zero.
+    const KEPT: bool;
     /// The first stage from the first halves of the neighbours' records
-    /// (fields 0..4, one lane per neighbour).
-    fn first(&self, me: &Record, nb: [Half; 4]) -> Self::Stage;
+    /// (fields 0..4, one lane per neighbour) and the pairs' kept kernel
+    /// factors `g`.
+    fn first(&self, me: &Record, nb: [Half; 4], g: Half) -> Self::Stage;
     /// What the particle and each neighbour receive, from the stage and the
     /// second halves of the records (fields 4..8).
     fn second(&self, me: &Record, s: &Self::Stage, nb: [Half; 4]) -> ([Half; N], [Half; N]);

@@ -141,6 +141,9 @@ pub struct SphSolver {
     // `density` is state, integrated in time, valid once `density_ready`.
     density: Vec<f32>,
     density_ready: bool,
+    /// The neighbour-list build for which the wall particles without fluid
+    /// candidates were last set at rest (see `wall_pressure`).
+    walls_at_build: u64,
     pressure: Vec<f32>,
     /// Fluid pairs found by the last density pass (each unordered pair once).
     fluid_pairs: u64,
@@ -861,6 +864,7 @@ impl SphSolver {
             step: 0,
             density: vec![params.rest_density; n],
             density_ready: false,
+            walls_at_build: u64::MAX,
             pressure: vec![0.0; n],
             fluid_pairs: 0,
             alpha: Vec::new(),
@@ -1257,77 +1261,103 @@ impl SphSolver {
     /// count as fluid, and the wall's periodic copies take their source's values.
     fn wall_pressure<K: Kernel>(&mut self, k: &K) {
         let g = self.gravity_now();
-        let (grid, xp, rho, pr) = (&self.grid, &self.x_pred, &self.density, &self.pressure);
+        let (xp, rho, pr) = (&self.x_pred, &self.density, &self.pressure);
         let (vel, per) = (&self.v, self.periodic.as_ref());
         let p = &self.params;
         let extrapolate = p.wall_velocity == WallVelocity::Extrapolated;
         let (rho0, b, inv_gamma) = (p.rest_density, p.stiffness(), 1.0 / p.gamma);
         let h2 = k.support() * k.support();
+        let verlet = &mut self.verlet;
+        let (start, js) = (&verlet.wall_start, &verlet.wall_j);
         let bnd = &mut self.boundary;
-        let nb = bnd.x.len();
-        let (bx, bp, brho, bvx, bvy) = (
-            &bnd.x,
+        let bx = &bnd.x;
+        // Wall particle `w`'s (pᵦ/ρᵦ², 1/ρᵦ, vᵦ) from its fluid candidates
+        // (and, across a periodic seam, the fluid's images).
+        let state = |w: usize| {
+            let xb = bx[w];
+            let (mut sw, mut spw, mut srw, mut svw) = (0.0f32, 0.0f32, Vec2::ZERO, Vec2::ZERO);
+            let mut add = |xj: Vec2, j: usize| {
+                let d = xb - xj;
+                let r2 = d.length_squared();
+                if r2 < h2 {
+                    let w = k.w(r2.sqrt());
+                    sw += w;
+                    spw += pr[j] * w;
+                    srw += d * (rho[j] * w);
+                    svw += vel[j] * w;
+                }
+            };
+            for &j in &js[start[w] as usize..start[w + 1] as usize] {
+                add(xp[j as usize], j as usize);
+            }
+            if let Some(per) = per
+                && let Some(ranges) = per.ranges_near(xb)
+            {
+                for r in ranges {
+                    for m in r {
+                        add(per.images.x[m], per.images.source[m] as usize);
+                    }
+                }
+            }
+            let pw = if sw > 0.0 {
+                ((spw + g.dot(srw)) / sw).max(0.0)
+            } else {
+                0.0
+            };
+            // pw = 0 (no fluid near, or suction clamped) is ρ₀ exactly,
+            // without the powf: most wall particles, and powf was 1% of a step.
+            let rho_b = if pw > 0.0 {
+                rho0 * (pw / b + 1.0).powf(inv_gamma)
+            } else {
+                rho0
+            };
+            let vb = if extrapolate && sw > 0.0 {
+                -svw / sw
+            } else {
+                Vec2::ZERO
+            };
+            [pw / (rho_b * rho_b), 1.0 / rho_b, vb.x, vb.y]
+        };
+        let nb = bx.len();
+        let (bp, brho, bvx, bvy) = (
             &mut bnd.lanes.p_over_rho2[..nb],
             &mut bnd.lanes.inv_rho[..nb],
             &mut bnd.lanes.vx[..nb],
             &mut bnd.lanes.vy[..nb],
         );
+        let (near, values) = (&verlet.wall_near, &mut verlet.wall_values);
+        let fresh = std::mem::replace(&mut self.walls_at_build, verlet.builds) != verlet.builds;
         self.counters.time(3, || {
-            bp.par_iter_mut()
-                .zip(brho.par_iter_mut())
-                .zip(bvx.par_iter_mut().zip(bvy.par_iter_mut()))
-                .enumerate()
-                .with_min_len(MIN_CHUNK)
-                .for_each(|(i, ((pb, rb), (vbx, vby)))| {
-                    let xb = bx[i];
-                    let (mut sw, mut spw, mut srw, mut svw) =
-                        (0.0f32, 0.0f32, Vec2::ZERO, Vec2::ZERO);
-                    let mut add = |xj: Vec2, j: usize| {
-                        let d = xb - xj;
-                        let r2 = d.length_squared();
-                        if r2 < h2 {
-                            let w = k.w(r2.sqrt());
-                            sw += w;
-                            spw += pr[j] * w;
-                            srw += d * (rho[j] * w);
-                            svw += vel[j] * w;
-                        }
-                    };
-                    for r in grid.neighbour_ranges(xb) {
-                        for j in r {
-                            add(xp[j], j);
-                        }
-                    }
-                    if let Some(per) = per
-                        && let Some(ranges) = per.ranges_near(xb)
-                    {
-                        for r in ranges {
-                            for m in r {
-                                add(per.images.x[m], per.images.source[m] as usize);
-                            }
-                        }
-                    }
-                    let pw = if sw > 0.0 {
-                        ((spw + g.dot(srw)) / sw).max(0.0)
-                    } else {
-                        0.0
-                    };
-                    // pw = 0 (no fluid near, or suction clamped) is ρ₀ exactly,
-                    // without the powf: most wall particles, and powf was 1% of a step.
-                    let rho_b = if pw > 0.0 {
-                        rho0 * (pw / b + 1.0).powf(inv_gamma)
-                    } else {
-                        rho0
-                    };
-                    *pb = pw / (rho_b * rho_b);
-                    *rb = 1.0 / rho_b;
-                    let vb = if extrapolate && sw > 0.0 {
-                        -svw / sw
-                    } else {
-                        Vec2::ZERO
-                    };
-                    (*vbx, *vby) = (vb.x, vb.y);
-                });
+            if per.is_some() {
+                // Every wall particle: images reach some without candidates.
+                bp.par_iter_mut()
+                    .zip(brho.par_iter_mut())
+                    .zip(bvx.par_iter_mut().zip(bvy.par_iter_mut()))
+                    .enumerate()
+                    .with_min_len(MIN_CHUNK)
+                    .for_each(|(w, ((pb, rb), (vbx, vby)))| {
+                        [*pb, *rb, *vbx, *vby] = state(w);
+                    });
+                return;
+            }
+            // Only the wall particles with candidates (a fifth of them at the
+            // 100k dam break; visiting every one through the grid was 0.3 ms of
+            // a 10.3 ms step, one thread); the others are at rest, set so
+            // after each build (a wall particle that loses its candidates
+            // between two steps, as when fluid is removed, would keep its
+            // last pressure otherwise).
+            if fresh {
+                bp.fill(0.0);
+                brho.fill(1.0 / rho0);
+                bvx.fill(0.0);
+                bvy.fill(0.0);
+            }
+            values.clear();
+            values.par_extend(near.par_iter().with_min_len(64).map(|&w| state(w as usize)));
+            for (&w, v) in near.iter().zip(values.iter()) {
+                let w = w as usize;
+                [bp[w], brho[w], bvx[w], bvy[w]] = *v;
+            }
         });
         self.boundary.refresh_images();
     }

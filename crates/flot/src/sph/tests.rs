@@ -225,14 +225,17 @@ fn dfsph_relaxes_an_overlapping_start_without_exploding() {
 #[test]
 fn neighbour_list_keeps_every_pair_between_rebuilds() {
     // The seed's random initialisation: overlapping particles fly apart, with
-    // large relative velocities, then slosh.
+    // large relative velocities, then slosh. Checked: the summation density
+    // (the fluid list and the walls) and the wall particles' extrapolated
+    // pressure (their fluid candidates, and the rest state of the others).
     let scene = Scene::builtin("random").expect("built-in scene");
     let mut s = SphSolver::new(&scene).expect("builds");
     let k = CubicSpline::new(s.params.support_radius());
     let h = k.support();
-    let (steps, mut checked) = (1500, 0);
+    let (steps, mut checked, mut walls_pressed) = (1500, 0, 0);
     for step in 0..steps {
         let builds = s.verlet.builds;
+        let g = s.gravity_now();
         s.try_step(f64::INFINITY).expect("stable");
         // Steps that rebuilt the list have nothing to prove; every third of the
         // others is checked (brute force is O(n²)).
@@ -263,9 +266,55 @@ fn neighbour_list_keeps_every_pair_between_rebuilds() {
                 s.density[i]
             );
         }
+        // Adami et al. (2012, eq. 27) over every fluid particle, in f64.
+        let p = &s.params;
+        let (rho0, b, gamma) = (
+            f64::from(p.rest_density),
+            f64::from(p.stiffness()),
+            f64::from(p.gamma),
+        );
+        let want: Vec<[f64; 2]> = bx
+            .iter()
+            .map(|&xb| {
+                let (mut sw, mut spw, mut sg) = (0.0f64, 0.0f64, 0.0f64);
+                for (j, &xj) in x.iter().enumerate() {
+                    let r = (xb - xj).length();
+                    if r < h {
+                        let w = f64::from(k.w(r));
+                        sw += w;
+                        spw += f64::from(s.pressure[j]) * w;
+                        sg += f64::from(g.dot(xb - xj)) * f64::from(s.density[j]) * w;
+                    }
+                }
+                let pw = if sw > 0.0 {
+                    ((spw + sg) / sw).max(0.0)
+                } else {
+                    0.0
+                };
+                let rho_b = rho0 * (pw / b + 1.0).powf(1.0 / gamma);
+                [pw / (rho_b * rho_b), 1.0 / rho_b]
+            })
+            .collect();
+        let scale = want.iter().map(|w| w[0]).fold(0.0, f64::max);
+        for (w, want) in want.iter().enumerate() {
+            let got = [
+                f64::from(s.boundary.lanes.p_over_rho2[w]),
+                f64::from(s.boundary.lanes.inv_rho[w]),
+            ];
+            assert!(
+                (got[0] - want[0]).abs() <= 1e-4 * scale
+                    && (got[1] - want[1]).abs() <= 1e-5 * want[1],
+                "step {step}, wall particle {w}: p/ρ², 1/ρ {got:?} against brute force {want:?}"
+            );
+        }
+        walls_pressed += usize::from(scale > 0.0);
         checked += 1;
     }
     assert!(checked >= 50, "only {checked} steps reused the list");
+    assert!(
+        walls_pressed >= 50,
+        "only {walls_pressed} steps pressed on a wall"
+    );
 }
 
 #[test]

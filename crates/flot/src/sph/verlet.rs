@@ -89,6 +89,17 @@ pub(super) struct VerletList {
     pub wall_density: Vec<(f32, u64)>,
     /// Scratch: each `near_wall` particle's wall acceleration and density rate.
     pub wall_accel: Vec<(Vec2, f32)>,
+    /// Each wall particle's fluid candidates, the sorted fluid particles closer
+    /// than the grid's radius (h plus the skin) at the build, in the grid's
+    /// order: `wall_j[wall_start[b]..wall_start[b + 1]]` for wall particle b.
+    /// While the list holds, every fluid particle within h of b is among them.
+    pub wall_start: Vec<u32>,
+    /// See `wall_start`.
+    pub wall_j: Vec<u32>,
+    /// The wall particles with candidates (increasing).
+    pub wall_near: Vec<u32>,
+    /// Scratch: each `wall_near` particle's extrapolated state.
+    pub wall_values: Vec<[f32; 4]>,
 }
 
 /// A symmetric pair term over list neighbours, for lanes of either width.
@@ -119,9 +130,9 @@ impl VerletList {
     }
 
     /// Rebuilds the lists of the sorted particles in `fl` from the grid, with
-    /// every forward pair closer than the grid's radius (h plus the skin), and
-    /// the particles that `walls` may reach (positions `x`) while none moves
-    /// more than `half_skin` (m).
+    /// every forward pair closer than the grid's radius (h plus the skin), the
+    /// particles that `walls` may reach (positions `x`) while none moves more
+    /// than `half_skin` (m), and each wall particle's fluid candidates.
     pub fn build(
         &mut self,
         grid: &CellGrid,
@@ -134,7 +145,24 @@ impl VerletList {
         self.near_wall.clear();
         self.near_wall
             .extend((0..x.len() as u32).filter(|&i| walls.may_reach(x[i as usize], half_skin)));
-        let reach2 = Pack::splat(grid.radius() * grid.radius());
+        let radius2 = grid.radius() * grid.radius();
+        self.wall_start.clear();
+        self.wall_j.clear();
+        self.wall_near.clear();
+        self.wall_start.push(0);
+        for (b, &xb) in walls.x.iter().enumerate() {
+            for r in grid.neighbour_ranges(xb) {
+                self.wall_j.extend(
+                    r.filter(|&j| (x[j] - xb).length_squared() < radius2)
+                        .map(|j| j as u32),
+                );
+            }
+            if self.wall_j.len() > *self.wall_start.last().expect("starts at 0") as usize {
+                self.wall_near.push(b as u32);
+            }
+            self.wall_start.push(self.wall_j.len() as u32);
+        }
+        let reach2 = Pack::splat(radius2);
         self.bands.resize_with(bands.len(), BandList::default);
         self.bands
             .par_iter_mut()

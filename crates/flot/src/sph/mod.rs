@@ -35,7 +35,7 @@ use crate::diagnostics::{Diagnostics, density_errors, energies};
 use crate::error::{SceneError, SimError};
 use crate::kernels::{CubicSpline, Kernel, KernelKind, Spiky, WendlandC2};
 use crate::lanes::{
-    Half, Lane, Lanes, Pack, for_each_chunk, lane, low, recip, rsqrt, total, widen,
+    Half, Lane, Lanes, Pack, for_each_chunk, gather_half, lane, low, recip, rsqrt, total, widen,
 };
 use crate::neighbours::{Band, CellGrid, PeriodicImages, gather, wrap_x};
 use crate::scene::{Domain, Scene, SolverConfig};
@@ -281,7 +281,6 @@ fn summation_density<K: Kernel>(
     k: &K,
     verlet: &mut VerletList,
     bands: &[Band],
-    bnd: &Boundary,
     periodic: Option<&Periodic>,
     density: &mut Vec<f32>,
 ) -> PairCount {
@@ -361,7 +360,7 @@ fn summation_density<K: Kernel>(
         let dy = Pack::splat(me[field::Y]) - lane(&o.y, base);
         kernel_at(k, dx, dy, valid)
     };
-    // Σ m_b W_ib over one-sided neighbours `o` (walls, periodic images) in
+    // Σ m_b W_ib over one-sided neighbours `o` (periodic images) in
     // `ranges` of particle i, and how many there were.
     // Called only where there are ranges: the closure is compiled out of line,
     // and handing it empty ranges through the stack for every particle was 2 ms
@@ -380,12 +379,26 @@ fn summation_density<K: Kernel>(
     };
     // Walls: only the particles that can reach them (the list's), their sums
     // in parallel, added in order.
-    let (near, sums) = (&verlet.near_wall, &mut verlet.wall_density);
+    // Each over its wall candidates, listed at the build, four at a time
+    // (through the wall grid's ranges, in packs of eight, the walls were
+    // 0.21 ms of a 10 ms step at 100k, one thread).
+    let (near, starts, cands) = (&verlet.near_wall, &verlet.near_start, &verlet.near_j);
+    let (rec, wall_rec) = (&verlet.rec, &verlet.wall_rec);
+    let sums = &mut verlet.wall_density;
+    let all = Half::index().lt(Half::splat(4.0));
     sums.clear();
-    sums.par_extend(near.par_iter().with_min_len(64).map(|&i| {
-        let i = i as usize;
-        bnd.ranges_near(Vec2::new(verlet.rec[i][field::X], verlet.rec[i][field::Y]))
-            .map_or((0.0, 0), |r| one_sided(i, r, &bnd.lanes))
+    sums.par_extend(near.par_iter().enumerate().with_min_len(64).map(|(q, &i)| {
+        let me = &rec[i as usize];
+        let (mut acc, mut hits) = (Half::ZERO, 0);
+        for j4 in cands[starts[q] as usize..starts[q + 1] as usize].chunks_exact(4) {
+            let nb = Half::gather_records(wall_rec, j4);
+            let dx = Half::splat(me[field::X]) - nb[field::X];
+            let dy = Half::splat(me[field::Y]) - nb[field::Y];
+            let (w, ok) = kernel_at(k, dx, dy, all);
+            acc += w * nb[field::M];
+            hits += ok.bitmask().count_ones() as u64;
+        }
+        (acc.sum(), hits)
     }));
     let mut wall = 0;
     for (&i, &(sum, hits)) in near.iter().zip(sums.iter()) {
@@ -1207,7 +1220,6 @@ impl SphSolver {
                 k,
                 &mut s.verlet,
                 &s.bands,
-                &s.boundary,
                 s.periodic.as_ref(),
                 &mut s.density,
             )
@@ -1360,6 +1372,7 @@ impl SphSolver {
             }
         });
         self.boundary.refresh_images();
+        self.verlet.refresh_wall_records(&self.boundary.lanes);
     }
 
     /// Step 5: pressure (Monaghan 1992, eq. 3.3), artificial viscosity (Monaghan 1992,
@@ -1370,7 +1383,6 @@ impl SphSolver {
     /// device for no-slip, not a motion) and without diffusion.
     fn accelerations<K: Kernel>(&mut self, k: &K, phase: usize, alpha: f32) {
         let n = self.x.len();
-        let bnd = &self.boundary;
         let per = self.periodic.as_ref();
         let p = &self.params;
         let continuity = p.density_method == DensityMethod::Continuity;
@@ -1383,11 +1395,10 @@ impl SphSolver {
         let diffusion = 2.0 * (p.density_diffusion * 0.5 * k.support() * c + c * c * self.dt);
         let hydrostatic = self.gravity_now() * (p.rest_density / (c * c));
         let inv_rho0 = 1.0 / p.rest_density;
-        // Σ mⱼSᵢⱼ over one-sided neighbours `o` (walls, periodic images) in `ranges`
-        // of particle i, with the density rate (of the images as fluid with
-        // `fluid`, else of walls at rest); called only where there are ranges
-        // (see `summation_density`).
-        let one_sided = |i: usize, ranges: [Range<usize>; NEAR], o: &Lanes, fluid: bool| {
+        // Σ mⱼSᵢⱼ over the periodic images in `ranges` of particle i, with the
+        // density rate; called only where there are ranges (see
+        // `summation_density`).
+        let images = |i: usize, ranges: [Range<usize>; NEAR], o: &Lanes| {
             let (mut ax, mut ay, mut rate) = (Pack::ZERO, Pack::ZERO, Pack::ZERO);
             let me = &verlet.rec[i];
             for r in ranges {
@@ -1400,26 +1411,51 @@ impl SphSolver {
                     ay += mj * t.sy;
                     if continuity {
                         let rho_i = Pack::splat(me[field::RHO]);
+                        let inv_rho_j = lane(&o.inv_rho, base);
+                        let hydrostatic =
+                            Pack::splat(hydrostatic.x) * t.dx + Pack::splat(hydrostatic.y) * t.dy;
                         rate += t.g
-                            * if fluid {
-                                let inv_rho_j = lane(&o.inv_rho, base);
-                                let hydrostatic = Pack::splat(hydrostatic.x) * t.dx
-                                    + Pack::splat(hydrostatic.y) * t.dy;
-                                mj * inv_rho_j
-                                    * (rho_i * t.v_dot_x
-                                        + Pack::splat(diffusion)
-                                            * (rho_i - recip(inv_rho_j) - hydrostatic))
-                            } else {
-                                // The wall particle's own volume m_b/ρ₀.
-                                mj * Pack::splat(inv_rho0)
-                                    * rho_i
-                                    * (Pack::splat(me[field::VX]) * t.dx
-                                        + Pack::splat(me[field::VY]) * t.dy)
-                            };
+                            * mj
+                            * inv_rho_j
+                            * (rho_i * t.v_dot_x
+                                + Pack::splat(diffusion)
+                                    * (rho_i - recip(inv_rho_j) - hydrostatic));
                     }
                 });
             }
             (Vec2::new(total(ax), total(ay)), total(rate))
+        };
+        // The same over the wall candidates of `near_wall[q]` (particle i),
+        // listed at the build, four at a time, the walls at rest in the
+        // density rate (through the wall grid's ranges, in packs of eight,
+        // this was 0.23 ms of a 10 ms step at 100k, one thread).
+        let wall_rec = &verlet.wall_rec;
+        let walls_of = |q: usize, i: usize| {
+            let (mut ax, mut ay, mut rate) = (Half::ZERO, Half::ZERO, Half::ZERO);
+            let me = &verlet.rec[i];
+            let at = verlet.near_start[q] as usize..verlet.near_start[q + 1] as usize;
+            for j4 in verlet.near_j[at].chunks_exact(4) {
+                let geo = term.list_geometry(me, gather_half(wall_rec, j4, 0));
+                let nb = gather_half(wall_rec, j4, 1);
+                let off = field::INV_RHO;
+                let t = term.finish(
+                    me,
+                    &geo,
+                    nb[field::INV_RHO - off],
+                    nb[field::P_OVER_RHO2 - off],
+                );
+                let mj = nb[field::M - off];
+                ax += mj * t.sx;
+                ay += mj * t.sy;
+                if continuity {
+                    // The wall particle's own volume m_b/ρ₀.
+                    rate += t.g
+                        * mj
+                        * Half::splat(inv_rho0 * me[field::RHO])
+                        * (Half::splat(me[field::VX]) * t.dx + Half::splat(me[field::VY]) * t.dy);
+                }
+            }
+            (Vec2::new(ax.sum(), ay.sum()), rate.sum())
         };
         // [ax, ay, Dρ/Dt, 0] per particle, read by the integration
         // (`walls_and_checks`) as they are.
@@ -1443,13 +1479,14 @@ impl SphSolver {
                 verlet.symmetric_pass_staged(bands, sums, &term);
             }
             // Walls: only the particles that can reach them (see `summation_density`).
-            let (near, rec) = (&verlet.near_wall, &verlet.rec);
+            let near = &verlet.near_wall;
             walls.clear();
-            walls.par_extend(near.par_iter().with_min_len(64).map(|&i| {
-                let i = i as usize;
-                bnd.ranges_near(Vec2::new(rec[i][field::X], rec[i][field::Y]))
-                    .map_or((Vec2::ZERO, 0.0), |r| one_sided(i, r, &bnd.lanes, false))
-            }));
+            walls.par_extend(
+                near.par_iter()
+                    .enumerate()
+                    .with_min_len(64)
+                    .map(|(q, &i)| walls_of(q, i as usize)),
+            );
             for (&i, &(a, d)) in near.iter().zip(walls.iter()) {
                 let e = &mut sums[i as usize];
                 e[0] += a.x;
@@ -1466,7 +1503,7 @@ impl SphSolver {
                     .for_each(|(i, e)| {
                         let xi = Vec2::new(verlet.rec[i][field::X], verlet.rec[i][field::Y]);
                         if let Some(r) = per.ranges_near(xi) {
-                            let (ai, di) = one_sided(i, r, &per.lanes, true);
+                            let (ai, di) = images(i, r, &per.lanes);
                             e[0] += ai.x;
                             e[1] += ai.y;
                             e[2] += di;

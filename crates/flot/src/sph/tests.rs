@@ -320,9 +320,10 @@ fn neighbour_list_keeps_every_pair_between_rebuilds() {
 #[test]
 fn staged_force_pass_matches_brute_force() {
     // The two-stage force pass (blocks of chunks, padding lanes, the scatter
-    // into j) against every pair summed in f64, on particles away from the
-    // walls (their wall terms are summed apart). A smoothing ratio of 5 gives
-    // about 40 forward neighbours: lists of several blocks of eight chunks.
+    // into j) and the wall terms (each near-wall particle's listed wall
+    // candidates) against every pair summed in f64, the wall particles' state
+    // taken from their lanes. A smoothing ratio of 5 gives about 40 forward
+    // neighbours: lists of several blocks of eight chunks.
     let mut scene = Scene::builtin("dam-break").expect("built-in scene");
     scene.set_path("solver.spacing", "0.04").expect("valid");
     scene
@@ -340,14 +341,27 @@ fn staged_force_pass_matches_brute_force() {
     let half_alpha_c_l =
         0.5 * f64::from(p.artificial_viscosity) * f64::from(p.effective_sound_speed()) * l;
     let rec = &s.verlet.rec;
+    let (bx, bl) = (&s.boundary.x, &s.boundary.lanes);
+    let walls: Vec<Record> = (0..bx.len())
+        .map(|b| {
+            let (x, y) = (bx[b].x, bx[b].y);
+            [
+                x,
+                y,
+                bl.vx[b],
+                bl.vy[b],
+                bl.inv_rho[b],
+                bl.p_over_rho2[b],
+                bl.m[b],
+                0.0,
+            ]
+        })
+        .collect();
     let f = |r: &Record, k: usize| f64::from(r[k]);
-    let (mut checked, mut longest) = (0, 0);
+    let (mut checked, mut near_walls, mut longest) = (0, 0, 0);
     for (i, me) in rec.iter().enumerate() {
-        if s.verlet.near_wall.binary_search(&(i as u32)).is_ok() {
-            continue;
-        }
-        let (mut a, mut scale, mut pairs) = ([0.0f64; 2], 0.0f64, 0);
-        for (j, nb) in rec.iter().enumerate() {
+        let (mut a, mut scale, mut pairs, mut wall_pairs) = ([0.0f64; 2], 0.0f64, 0, 0);
+        for (j, nb) in rec.iter().chain(&walls).enumerate() {
             let (dx, dy) = (
                 f(me, field::X) - f(nb, field::X),
                 f(me, field::Y) - f(nb, field::Y),
@@ -356,7 +370,11 @@ fn staged_force_pass_matches_brute_force() {
             if j == i || r2 >= h * h {
                 continue;
             }
-            pairs += 1;
+            if j < rec.len() {
+                pairs += 1;
+            } else {
+                wall_pairs += 1;
+            }
             let r = r2.sqrt();
             let g = f64::from(k.dw(r as f32)) / r;
             let (vx, vy) = (
@@ -390,11 +408,10 @@ fn staged_force_pass_matches_brute_force() {
             );
         }
         checked += 1;
+        near_walls += usize::from(wall_pairs > 0);
     }
-    assert!(
-        checked > 100,
-        "only {checked} particles away from the walls"
-    );
+    assert!(checked > 100, "only {checked} particles");
+    assert!(near_walls > 50, "only {near_walls} particles near a wall");
     assert!(
         longest > 4 * 8 * 2,
         "{longest} neighbours: no list spans two blocks"

@@ -100,7 +100,23 @@ pub(super) struct VerletList {
     pub wall_near: Vec<u32>,
     /// Scratch: each `wall_near` particle's extrapolated state.
     pub wall_values: Vec<[f32; 4]>,
+    /// Each `near_wall` particle's wall candidates, the wall particles closer
+    /// than the grid's radius at the build: `near_j[near_start[q]..near_start[q
+    /// + 1]]` for `near_wall[q]`, padded to a multiple of four with the index of
+    /// the far record at the end of `wall_rec`.
+    pub near_start: Vec<u32>,
+    /// See `near_start`.
+    pub near_j: Vec<u32>,
+    /// The wall particles' records (as the fluid's: x, y, v, 1/ρ, p/ρ², m),
+    /// and one far beyond the domain, with no mass, for the padding lanes.
+    /// The extrapolated fields of the `wall_near` particles are refreshed
+    /// every step ([`VerletList::refresh_wall_records`]).
+    pub wall_rec: Vec<Record>,
 }
+
+/// Where the padding record of `VerletList::wall_rec` sits (m): far enough
+/// that every kernel vanishes, near enough that r² stays finite in f32.
+const FAR: f32 = 1e15;
 
 /// A symmetric pair term over list neighbours, for lanes of either width.
 pub(super) trait ListTerm<const N: usize>: Sync + Copy {
@@ -162,6 +178,40 @@ impl VerletList {
             }
             self.wall_start.push(self.wall_j.len() as u32);
         }
+        let nb = walls.x.len();
+        let l = &walls.lanes;
+        self.wall_rec.clear();
+        self.wall_rec.extend((0..nb).map(|b| {
+            let xb = walls.x[b];
+            [
+                xb.x,
+                xb.y,
+                l.vx[b],
+                l.vy[b],
+                l.inv_rho[b],
+                l.p_over_rho2[b],
+                l.m[b],
+                0.0,
+            ]
+        }));
+        self.wall_rec.push([FAR, FAR, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        self.near_start.clear();
+        self.near_j.clear();
+        self.near_start.push(0);
+        for &i in &self.near_wall {
+            let xi = x[i as usize];
+            let first = self.near_j.len();
+            for r in walls.grid.neighbour_ranges(xi) {
+                self.near_j.extend(
+                    r.filter(|&b| (walls.x[b] - xi).length_squared() < radius2)
+                        .map(|b| b as u32),
+                );
+            }
+            let len = self.near_j.len() - first;
+            self.near_j
+                .resize(first + len.next_multiple_of(4), nb as u32);
+            self.near_start.push(self.near_j.len() as u32);
+        }
         let reach2 = Pack::splat(radius2);
         self.bands.resize_with(bands.len(), BandList::default);
         self.bands
@@ -199,6 +249,20 @@ impl VerletList {
         self.at.extend_from_slice(x);
         self.valid = true;
         self.builds += 1;
+    }
+
+    /// The extrapolated fields (v, 1/ρ, p/ρ²) of the wall records of the
+    /// wall particles with fluid candidates, from the walls' lanes.
+    pub fn refresh_wall_records(&mut self, l: &Lanes) {
+        for &b in &self.wall_near {
+            let (b, r) = (b as usize, &mut self.wall_rec[b as usize]);
+            r[field::VX..=field::P_OVER_RHO2].copy_from_slice(&[
+                l.vx[b],
+                l.vy[b],
+                l.inv_rho[b],
+                l.p_over_rho2[b],
+            ]);
+        }
     }
 
     /// Fills the records' positions `x`, velocities `v` and masses `m` (1/ρ

@@ -1578,39 +1578,58 @@ impl SphSolver {
                     let (motion, integrate, rate_dt) = (motion, integrate, rate_dt);
                     let (lo, hi, damping, limit, rho0) = (lo, hi, damping, limit, rho0);
                     let (mut vmax, mut amax, mut bad) = (0.0f32, 0.0f32, u32::MAX);
-                    let items = xs.iter_mut().zip(vs.iter_mut()).zip(rs.iter_mut());
-                    for (k, ((xi, vi), rho_i)) in items.enumerate() {
-                        let i = c * MIN_CHUNK + k;
-                        let (acc, rate) = motion(i);
+                    let (lo4, hi4) = (
+                        Half::from([lo.x, lo.y, lo.x, lo.y]),
+                        Half::from([hi.x, hi.y, hi.x, hi.y]),
+                    );
+                    // Two particles at a time, x and v as [x₀, y₀, x₁, y₁]
+                    // (the last alone, twice): the integration, the clamp
+                    // and its bounce as selects, and the lanes that are
+                    // finite. Particle by particle, with branches, this
+                    // pass took 0.6 ms at 100k on one thread.
+                    let pair = |xp: [Vec2; 2], vp: [Vec2; 2], a: [Vec2; 2]| {
+                        let mut xv = Half::from([xp[0].x, xp[0].y, xp[1].x, xp[1].y]);
+                        let mut vv = Half::from([vp[0].x, vp[0].y, vp[1].x, vp[1].y]);
                         if let Some(dt) = integrate {
-                            *vi += acc * dt;
-                            *xi += *vi * dt;
+                            let av = Half::from([a[0].x, a[0].y, a[1].x, a[1].y]);
+                            vv += av * Half::splat(dt);
+                            xv += vv * Half::splat(dt);
                         }
-                        if let Some(dt) = rate_dt {
-                            *rho_i += rate * dt;
-                        }
-                        let ok = xi.is_finite()
-                            & vi.is_finite()
-                            & (*rho_i > 0.0)
-                            & (*rho_i <= limit * rho0);
-                        for d in 0..2 {
-                            if xi[d] < lo[d] {
-                                xi[d] = lo[d];
-                                if vi[d] < 0.0 {
-                                    vi[d] = -vi[d] * damping;
-                                }
-                            } else if xi[d] > hi[d] {
-                                xi[d] = hi[d];
-                                if vi[d] > 0.0 {
-                                    vi[d] = -vi[d] * damping;
-                                }
+                        let finite = (xv.is_finite() & vv.is_finite()).to_bitmask();
+                        let (below, above) = (xv.simd_lt(lo4), xv.simd_gt(hi4));
+                        xv = below.select(lo4, above.select(hi4, xv));
+                        let bounce =
+                            (below & vv.simd_lt(Half::ZERO)) | (above & vv.simd_gt(Half::ZERO));
+                        vv = bounce.select(-vv * Half::splat(damping), vv);
+                        let (x, v) = (xv.to_array(), vv.to_array());
+                        (
+                            [Vec2::new(x[0], x[1]), Vec2::new(x[2], x[3])],
+                            [Vec2::new(v[0], v[1]), Vec2::new(v[2], v[3])],
+                            finite,
+                        )
+                    };
+                    for k in (0..xs.len()).step_by(2) {
+                        let ks = [k, (k + 1).min(xs.len() - 1)];
+                        let i = c * MIN_CHUNK + k;
+                        let m = ks.map(|k| motion(c * MIN_CHUNK + k));
+                        let (xo, vo, finite) =
+                            pair(ks.map(|k| xs[k]), ks.map(|k| vs[k]), [m[0].0, m[1].0]);
+                        for l in 0..ks[1] + 1 - k {
+                            let k = ks[l];
+                            (xs[k], vs[k]) = (xo[l], vo[l]);
+                            let (acc, rate) = m[l];
+                            if let Some(dt) = rate_dt {
+                                rs[k] += rate * dt;
                             }
-                        }
-                        // Squared: one root for the maximum, not two per particle.
-                        vmax = vmax.max(vi.length_squared());
-                        amax = amax.max(acc.length_squared());
-                        if !ok {
-                            bad = bad.min(i as u32);
+                            let ok = (finite >> (2 * l)) & 3 == 3
+                                && rs[k] > 0.0
+                                && rs[k] <= limit * rho0;
+                            // Squared: one root for the maximum, not two per particle.
+                            vmax = vmax.max(vo[l].length_squared());
+                            amax = amax.max(acc.length_squared());
+                            if !ok {
+                                bad = bad.min((i + l) as u32);
+                            }
                         }
                     }
                     (vmax, amax, bad)

@@ -1184,3 +1184,43 @@ fn dam_break_obeys_froude_similarity() {
         crate::validation::dam_break::assert_similar(method, &full, &half, tolerance);
     }
 }
+
+#[test]
+fn a_non_finite_particle_is_reported_by_its_index() {
+    // The checks run two particles at a time (the last alone): a bad value in
+    // either lane, or in the last particle, is found, the lowest index first,
+    // with what was bad.
+    let scene = Scene::builtin("hydrostatic").expect("built-in scene");
+    let mut s = SphSolver::new(&scene).expect("builds");
+    s.try_step(f64::INFINITY).expect("stable");
+    let n = s.x.len();
+    assert!(
+        n % 2 == 1,
+        "{n} particles: no lone last particle (pick another scene)"
+    );
+    let cases: [(&[usize], &str, usize); 5] = [
+        (&[6], "velocity", 6),
+        (&[7], "velocity", 7),
+        (&[n - 1], "velocity", n - 1),
+        (&[11, 10], "velocity", 10),
+        (&[9], "density", 9),
+    ];
+    for (bad, field, want) in cases {
+        let mut t = s.clone();
+        for &i in bad {
+            if field == "density" {
+                t.density[i] = f32::NAN;
+            } else {
+                t.v[i].y = f32::NAN;
+            }
+        }
+        match t.walls_and_checks(5, None) {
+            Err(SimError::NonFinite {
+                index, field: got, ..
+            }) => assert_eq!((index, got), (want, field), "bad {bad:?}"),
+            other => panic!("bad {bad:?}: {other:?}"),
+        }
+    }
+    s.walls_and_checks(5, None)
+        .expect("the untouched state passes");
+}

@@ -143,14 +143,25 @@ impl Boundary {
         let mass = vec![m; n];
         let mut lanes = Lanes::default();
         lanes.load(&sorted, &vec![Vec2::ZERO; n], &mass);
-        lanes.inv_rho[..n].fill(1.0 / rest_density);
-        Boundary {
+        let mut b = Boundary {
             x: sorted,
             grid,
             lanes,
             inner: Some(inner),
             images,
-        }
+        };
+        b.set_at_rest(rest_density);
+        b
+    }
+
+    /// Every wall particle at rest: no pressure, density `rest_density`, no
+    /// velocity (the state of those no fluid reaches).
+    pub fn set_at_rest(&mut self, rest_density: f32) {
+        let (n, l) = (self.x.len(), &mut self.lanes);
+        l.p_over_rho2[..n].fill(0.0);
+        l.inv_rho[..n].fill(1.0 / rest_density);
+        l.vx[..n].fill(0.0);
+        l.vy[..n].fill(0.0);
     }
 
     /// Copies pressure, density and velocity from each periodic copy's source.

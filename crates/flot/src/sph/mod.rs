@@ -44,7 +44,7 @@ use boundary::Boundary;
 use glam::Vec2;
 use rayon::prelude::*;
 use std::ops::Range;
-use verlet::{ListTerm, Record, StagedTerm, VerletList, field};
+use verlet::{ListTerm, Record, StagedTerm, VerletList, field, pairs_in};
 
 const PHASES: &[&str] = &[
     "external forces + predict",
@@ -141,9 +141,6 @@ pub struct SphSolver {
     // `density` is state, integrated in time, valid once `density_ready`.
     density: Vec<f32>,
     density_ready: bool,
-    /// The neighbour-list build for which the wall particles without fluid
-    /// candidates were last set at rest (see `wall_pressure`).
-    walls_at_build: u64,
     pressure: Vec<f32>,
     /// Fluid pairs found by the last density pass (each unordered pair once).
     fluid_pairs: u64,
@@ -290,8 +287,8 @@ fn summation_density<K: Kernel>(
     density.clear();
     density.resize(verlet.rec.len(), 0.0);
     // W of particle i's neighbours at offsets (dx, dy) (of either width),
-    // masked to real neighbours, and the mask.
-    fn kernel_at<L: Lane, K: Kernel>(k: &K, dx: L, dy: L, valid: L) -> (L, L) {
+    // masked to real neighbours, the mask, r² and r.
+    fn kernel_at<L: Lane, K: Kernel>(k: &K, dx: L, dy: L, valid: L) -> (L, L, L, L) {
         let r2 = dx * dx + dy * dy;
         let h = k.support();
         let ok = valid & r2.lt(L::splat(h * h));
@@ -302,7 +299,7 @@ fn summation_density<K: Kernel>(
         // thread, 2026-12-22 (the force pass, which needs 1/r as well, gained
         // nothing from √ and a reciprocal).
         let r = r2.sqrt();
-        (ok.select(k.w_pack(r), L::ZERO), ok)
+        (ok.select(k.w_pack(r), L::ZERO), ok, r2, r)
     }
     /// ρᵢ += mⱼW, ρⱼ += mᵢW over list pairs.
     #[derive(Clone, Copy)]
@@ -325,7 +322,7 @@ fn summation_density<K: Kernel>(
             let nb = L::gather_records(rec, js);
             let dx = L::splat(me[field::X]) - nb[field::X];
             let dy = L::splat(me[field::Y]) - nb[field::Y];
-            let (w, ok) = kernel_at(&self.k, dx, dy, valid);
+            let (w, ok, r2, r) = kernel_at(&self.k, dx, dy, valid);
             // The force pass's kernel factor (dW/dr)/r, kept in the list
             // ([`StagedTerm::KEPT`]): here r is at hand and the division is
             // off the sum's chain; in the force pass it was the estimate of
@@ -334,8 +331,6 @@ fn summation_density<K: Kernel>(
             // VM, 2026-12-22): forces 5.5–5.6 → 4.37–4.46 ms, density 3.9 →
             // 4.3 ms, 9.1–9.3 → 9.7–9.9 M particle-steps/s. The same pairs:
             // r ≈ 0 (a padding lane, or coincident particles) has no direction.
-            let r2 = dx * dx + dy * dy;
-            let r = r2.sqrt();
             let dir = valid & L::splat(self.r2_min).lt(r2);
             let g = dir.select(self.k.dw_pack(r) / r, L::ZERO);
             ([w * nb[field::M]], [w * L::splat(me[field::M])], ok, g)
@@ -370,7 +365,7 @@ fn summation_density<K: Kernel>(
         let mut hits = 0;
         for r in ranges {
             for_each_chunk(r, |base, valid| {
-                let (w, ok) = kernel(i, base, valid, o);
+                let (w, ok, ..) = kernel(i, base, valid, o);
                 acc += w * lane(&o.m, base);
                 hits += ok.to_bitmask().count_ones() as u64;
             });
@@ -394,9 +389,9 @@ fn summation_density<K: Kernel>(
             let nb = Half::gather_records(wall_rec, j4);
             let dx = Half::splat(me[field::X]) - nb[field::X];
             let dy = Half::splat(me[field::Y]) - nb[field::Y];
-            let (w, ok) = kernel_at(k, dx, dy, all);
+            let (w, ok, ..) = kernel_at(k, dx, dy, all);
             acc += w * nb[field::M];
-            hits += ok.bitmask().count_ones() as u64;
+            hits += pairs_in(ok.bitmask());
         }
         (acc.sum(), hits)
     }));
@@ -877,7 +872,6 @@ impl SphSolver {
             step: 0,
             density: vec![params.rest_density; n],
             density_ready: false,
-            walls_at_build: u64::MAX,
             pressure: vec![0.0; n],
             fluid_pairs: 0,
             alpha: Vec::new(),
@@ -1085,9 +1079,8 @@ impl SphSolver {
     /// "PredictedPositions", wrapped into [0, width) when the domain is periodic
     /// in x), and the records' x* and v that the list passes read (their masses
     /// are set at the build), in the particles' current order. Returns whether
-    /// the neighbour list is stale:
-    /// some particle moved more than half the skin since its build (or it is
-    /// invalid). These were four passes (gravity, prediction, the stale test,
+    /// the neighbour list is stale: some particle moved more than half the skin
+    /// since its build (or it is invalid). These were four passes (gravity, prediction, the stale test,
     /// the records): at 100k on one thread 0.53 ms, the one pass 0.50 ms, and
     /// the integration at the end of the step (which reads x, v and ρ again)
     /// went from 1.02 to 0.75 ms with it (2026-12-22, alternated runs).
@@ -1156,6 +1149,11 @@ impl SphSolver {
         self.sort_by_cell(phase);
         let s = &mut *self;
         s.counters.time(phase, || {
+            // The wall particles that no fluid reaches until the next build
+            // keep this state (see `wall_pressure`); one that loses its
+            // candidates, as when fluid is removed, must not keep its last
+            // pressure.
+            s.boundary.set_at_rest(s.params.rest_density);
             s.verlet.build(
                 &s.grid,
                 &s.bands,
@@ -1338,7 +1336,6 @@ impl SphSolver {
             &mut bnd.lanes.vy[..nb],
         );
         let (near, values) = (&verlet.wall_near, &mut verlet.wall_values);
-        let fresh = std::mem::replace(&mut self.walls_at_build, verlet.builds) != verlet.builds;
         self.counters.time(3, || {
             if per.is_some() {
                 // Every wall particle: images reach some without candidates.
@@ -1354,16 +1351,8 @@ impl SphSolver {
             }
             // Only the wall particles with candidates (1 352 of 10 770 at the
             // 100k dam break; visiting every one through the grid was 0.3 ms of
-            // a 10.3 ms step, one thread); the others are at rest, set so
-            // after each build (a wall particle that loses its candidates
-            // between two steps, as when fluid is removed, would keep its
-            // last pressure otherwise).
-            if fresh {
-                bp.fill(0.0);
-                brho.fill(1.0 / rho0);
-                bvx.fill(0.0);
-                bvy.fill(0.0);
-            }
+            // a 10.3 ms step, one thread); the others are at rest, set so at
+            // each build (`neighbour_list`).
             values.clear();
             values.par_extend(near.par_iter().with_min_len(64).map(|&w| state(w as usize)));
             for (&w, v) in near.iter().zip(values.iter()) {

@@ -1224,3 +1224,49 @@ fn a_non_finite_particle_is_reported_by_its_index() {
     s.walls_and_checks(5, None)
         .expect("the untouched state passes");
 }
+
+#[test]
+fn wall_candidate_lists_hold_every_pair_in_reach() {
+    // The wall lists are built at a build for the steps until the next: each
+    // must hold every pair that can come within h before then, those closer
+    // than h plus half the skin at the build (each side moves at most half the
+    // skin; the walls do not move). Checked at every build over the seed's
+    // random scene (particles off any lattice), both ways: each wall
+    // particle's fluid candidates and each near-wall particle's wall
+    // candidates.
+    let scene = Scene::builtin("random").expect("built-in scene");
+    let mut s = SphSolver::new(&scene).expect("builds");
+    let (mut checked, mut pairs) = (0, 0);
+    for _ in 0..400 {
+        let builds = s.verlet.builds;
+        s.try_step(f64::INFINITY).expect("stable");
+        if s.verlet.builds == builds {
+            continue;
+        }
+        let v = &s.verlet;
+        let reach = s.params.support_radius() + s.half_skin();
+        let (x, bx) = (&s.x_pred, &s.boundary.x);
+        for (b, &xb) in bx.iter().enumerate() {
+            let listed = &v.wall_j[v.wall_start[b] as usize..v.wall_start[b + 1] as usize];
+            for (j, &xj) in x.iter().enumerate() {
+                if (xj - xb).length() < reach {
+                    pairs += 1;
+                    assert!(
+                        listed.contains(&(j as u32)),
+                        "wall {b}: fluid {j} not listed"
+                    );
+                    let q = v.near_wall.binary_search(&(j as u32));
+                    let q = q.unwrap_or_else(|_| panic!("fluid {j} near wall {b} not near_wall"));
+                    let walls = &v.near_j[v.near_start[q] as usize..v.near_start[q + 1] as usize];
+                    assert!(
+                        walls.contains(&(b as u32)),
+                        "fluid {j}: wall {b} not listed"
+                    );
+                }
+            }
+        }
+        checked += 1;
+    }
+    assert!(checked >= 3, "only {checked} builds");
+    assert!(pairs > 1000, "only {pairs} fluid–wall pairs in reach");
+}

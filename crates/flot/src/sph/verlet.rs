@@ -107,6 +107,9 @@ pub(super) struct VerletList {
     pub near_start: Vec<u32>,
     /// See `near_start`.
     pub near_j: Vec<u32>,
+    /// Scratch of the build: where each `near_wall` particle's next wall
+    /// candidate goes in `near_j`.
+    near_fill: Vec<u32>,
     /// The wall particles' records (as the fluid's: x, y, v, 1/ρ, p/ρ², m),
     /// and one far beyond the domain, with no mass, for the padding lanes.
     /// The extrapolated fields of the `wall_near` particles are refreshed
@@ -161,18 +164,12 @@ impl VerletList {
         self.near_wall.clear();
         self.near_wall
             .extend((0..x.len() as u32).filter(|&i| walls.may_reach(x[i as usize], half_skin)));
-        let radius2 = grid.radius() * grid.radius();
         self.wall_start.clear();
         self.wall_j.clear();
         self.wall_near.clear();
         self.wall_start.push(0);
         for (b, &xb) in walls.x.iter().enumerate() {
-            for r in grid.neighbour_ranges(xb) {
-                self.wall_j.extend(
-                    r.filter(|&j| (x[j] - xb).length_squared() < radius2)
-                        .map(|j| j as u32),
-                );
-            }
+            grid.for_each_neighbour(xb, x, |j, _| self.wall_j.push(j as u32));
             if self.wall_j.len() > *self.wall_start.last().expect("starts at 0") as usize {
                 self.wall_near.push(b as u32);
             }
@@ -195,24 +192,36 @@ impl VerletList {
             ]
         }));
         self.wall_rec.push([FAR, FAR, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        // Each near-wall particle's wall candidates: the wall lists above,
+        // transposed (the wall grid's cells reach only h, not h plus the skin).
+        // A pair beyond the near-wall particles is beyond reach until the next
+        // build. Counted, padded, then filled in increasing wall order.
+        let near = &self.near_wall;
+        let nq = near.len();
         self.near_start.clear();
-        self.near_j.clear();
-        self.near_start.push(0);
-        for &i in &self.near_wall {
-            let xi = x[i as usize];
-            let first = self.near_j.len();
-            for r in walls.grid.neighbour_ranges(xi) {
-                self.near_j.extend(
-                    r.filter(|&b| (walls.x[b] - xi).length_squared() < radius2)
-                        .map(|b| b as u32),
-                );
+        self.near_start.resize(nq + 1, 0);
+        for &j in &self.wall_j {
+            if let Ok(q) = near.binary_search(&j) {
+                self.near_start[q + 1] += 1;
             }
-            let len = self.near_j.len() - first;
-            self.near_j
-                .resize(first + len.next_multiple_of(4), nb as u32);
-            self.near_start.push(self.near_j.len() as u32);
         }
-        let reach2 = Pack::splat(radius2);
+        for q in 0..nq {
+            self.near_start[q + 1] =
+                self.near_start[q] + self.near_start[q + 1].next_multiple_of(4);
+        }
+        self.near_j.clear();
+        self.near_j.resize(self.near_start[nq] as usize, nb as u32);
+        self.near_fill.clear();
+        self.near_fill.extend_from_slice(&self.near_start[..nq]);
+        for b in 0..nb {
+            for &j in &self.wall_j[self.wall_start[b] as usize..self.wall_start[b + 1] as usize] {
+                if let Ok(q) = near.binary_search(&j) {
+                    self.near_j[self.near_fill[q] as usize] = b as u32;
+                    self.near_fill[q] += 1;
+                }
+            }
+        }
+        let reach2 = Pack::splat(grid.radius() * grid.radius());
         self.bands.resize_with(bands.len(), BandList::default);
         self.bands
             .par_iter_mut()
@@ -450,7 +459,7 @@ pub(super) trait StagedTerm<const N: usize>: Sync + Copy {
 /// Set bits of a mask of up to eight lanes, by table: `count_ones` is a dozen
 /// instructions on the baseline x86-64 target (no `popcnt`).
 #[inline(always)]
-fn pairs_in(mask: u32) -> u64 {
+pub(super) fn pairs_in(mask: u32) -> u64 {
     const BITS: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
     (BITS[(mask & 15) as usize] + BITS[((mask >> 4) & 15) as usize]) as u64
 }

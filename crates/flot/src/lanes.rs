@@ -354,7 +354,10 @@ pub fn for_each_band_with<T: Send, E: Send, const N: usize>(
 }
 
 /// Disjoint mutable views of `data` over increasing, non-overlapping ranges.
-fn split_ranges<T>(data: &mut [T], ranges: impl Iterator<Item = Range<usize>>) -> Vec<&mut [T]> {
+pub fn split_ranges<T>(
+    data: &mut [T],
+    ranges: impl Iterator<Item = Range<usize>>,
+) -> Vec<&mut [T]> {
     let mut out = Vec::new();
     let (mut rest, mut offset) = (data, 0);
     for r in ranges {

@@ -239,10 +239,12 @@ impl CellGrid {
         out
     }
 
-    /// Bands of `rows` cell rows (at least the reach), bottom to top, with the
-    /// sorted particles each owns and the index range its forward pair terms can
-    /// touch (its own rows and `reach` rows above). Bands of the same parity then
-    /// write disjoint ranges, so they can run in parallel.
+    /// Bands of `rows` cell rows (at least twice the reach), bottom to top, with
+    /// the sorted particles each owns, the index range its forward pair terms can
+    /// touch (its own rows and `reach` rows above), and the range its particles'
+    /// whole neighbourhoods lie in (`reach` rows below and above too). Bands of
+    /// the same parity then have disjoint neighbourhood ranges (hence disjoint
+    /// write ranges), so they can run in parallel.
     pub fn bands(&self, rows: usize) -> Vec<Band> {
         let mut out = Vec::new();
         self.bands_into(rows, &mut out);
@@ -251,7 +253,7 @@ impl CellGrid {
 
     /// [`CellGrid::bands`] into a reused buffer (no allocation once it is large enough).
     pub fn bands_into(&self, rows: usize, out: &mut Vec<Band>) {
-        let rows = rows.max(self.reach);
+        let rows = rows.max(2 * self.reach);
         let start = |y: usize| self.cell_start[y.min(self.ny) * self.nx] as usize;
         out.clear();
         out.extend((0..self.ny).step_by(rows).map(|y0| {
@@ -259,6 +261,7 @@ impl CellGrid {
             Band {
                 own: start(y0)..start(y1),
                 write: start(y0)..start(y1 + self.reach),
+                around: start(y0.saturating_sub(self.reach))..start(y1 + self.reach),
             }
         }));
     }
@@ -291,6 +294,8 @@ pub struct Band {
     pub own: Range<usize>,
     /// Sorted indices that forward pair terms of these particles can reach.
     pub write: Range<usize>,
+    /// Sorted indices of every particle within reach of these particles.
+    pub around: Range<usize>,
 }
 
 /// Periodic images in x: copies, shifted by ∓width, of the particles within the
@@ -581,6 +586,11 @@ mod tests {
             prop_assert_eq!(next, points.len());
             for w in bands.windows(3) {
                 prop_assert!(w[0].write.end <= w[2].write.start);
+                prop_assert!(w[0].around.end <= w[2].around.start);
+            }
+            // Every neighbour of a particle lies in its band's neighbourhood range.
+            for b in &bands {
+                prop_assert!(b.around.start <= b.own.start && b.write.end <= b.around.end);
             }
             // Every forward range of a particle lies in its band's write range.
             let mut sorted = Vec::new();
@@ -591,6 +601,9 @@ mod tests {
                 for i in b.own.clone() {
                     for r in g.forward_ranges(sorted[i], i) {
                         prop_assert!(r.is_empty() || (r.start >= b.write.start && r.end <= b.write.end));
+                    }
+                    for r in g.neighbour_ranges(sorted[i]) {
+                        prop_assert!(r.is_empty() || (r.start >= b.around.start && r.end <= b.around.end));
                     }
                 }
             }

@@ -16,14 +16,26 @@
 //! 4. divergence-free solve: iterate until Dρ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ is within
 //!    `divergence_tolerance` (as |Dρ/Dt|·Δt/ρ₀) on average.
 //!
-//! Both solves share one update: κᵢ = eᵢ αᵢ (eᵢ the density or divergence error
+//! Both solves share one update: κᵢ = ω eᵢ αᵢ (eᵢ the density or divergence error
 //! over Δt² or Δt), vᵢ ← vᵢ − Δt Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ)∇Wᵢⱼ − Δt Σ_b m_b (κᵢ/ρᵢ)∇W_ib,
 //! with αᵢ = ρᵢ / (|Σⱼ mⱼ∇Wᵢⱼ|² + Σⱼ |mⱼ∇Wᵢⱼ|²) (2017, eqs. 9–11). Wall particles
 //! take part as in Akinci et al. (2012): in density, in α's first sum, in ρ* with zero
 //! velocity, and they push with the particle's own κᵢ. Only compression is
 //! corrected (eᵢ ≥ 0), so free surfaces are not pulled together.
+//!
+//! Departure from the paper: the update is swept in Gauss–Seidel order, not as
+//! Jacobi iterations. Each particle in turn takes its error at the velocities
+//! the particles before it left, and applies its κᵢ at once, to itself,
+//! vᵢ ← vᵢ − Δt(κᵢ/ρᵢ)(Σⱼ mⱼ∇Wᵢⱼ + Σ_b m_b∇W_ib), and to each neighbour,
+//! vⱼ ← vⱼ + Δt(κᵢ/ρᵢ) mᵢ∇ᵢWᵢⱼ: over a sweep, the same sums as the update above.
+//! Particles are visited band by band of cell rows, bottom to top, even bands in
+//! parallel, then odd ones ([`super::pairs::PairLists::sweep_in_place`]): the
+//! result does not depend on the thread count. One sweep (a gather and a scatter
+//! per pair) costs about what a Jacobi iteration's two sweeps did, and carries a
+//! correction through the whole band: on the 10k dam break 3.5 iterations a step
+//! instead of 5.4 (Jacobi, ω = 0.5), at the same tolerances.
 
-use super::pairs::{gather_dot, gather_scale, viscous_sums};
+use super::pairs::{Pairs, Sums, gather_dot, gather_scale, viscous_sums};
 use super::{MIN_CHUNK, SphSolver};
 use crate::error::SimError;
 use crate::kernels::{CubicSpline, Kernel, KernelKind, Spiky, WendlandC2};
@@ -216,9 +228,10 @@ impl SphSolver {
     }
 
     /// The shared iteration of both solves (Bender & Koschier 2017, Algorithms 2
-    /// and 3) on the step's neighbour lists; returns the number of iterations
-    /// and, when it stopped at `max_iterations` short of its tolerances, the
-    /// mean and largest errors left (fractions of ρ₀).
+    /// and 3, swept in Gauss–Seidel order: see the module documentation) on the
+    /// step's neighbour lists; returns the number of iterations and, when it
+    /// stopped at `max_iterations` short of its tolerances, the mean and largest
+    /// errors left (fractions of ρ₀), as each particle's error was when visited.
     ///
     /// Warm start (Bender & Koschier 2017 warm-start both solves with the last
     /// step's κ): particles first get half the previous step's κ (as
@@ -264,10 +277,8 @@ impl SphSolver {
         applied.resize(n, 0.0);
         let iterations = s.counters.time(phase, || {
             // κᵢ/ρᵢ = gainᵢ·eᵢ, the factor taken out of the iterations: a division
-            // per particle and iteration was 7% of the density solve. ω under-relaxes
-            // the Jacobi-like update as in IISPH (Ihmsen et al. 2014); against the
-            // paper's ω = 1 its default 0.5 gave far less pressure noise in the
-            // hydrostatic tank (L2 2.2% instead of 8.9%) for about the same work.
+            // per particle and iteration was 7% of the density solve. ω
+            // under-relaxes the update (see `SphParams::relaxation`).
             let gain = &mut s.scratch_f;
             gain.clear();
             gain.par_extend(
@@ -278,82 +289,62 @@ impl SphSolver {
                     .map(|(&a, &rho)| relaxation * a / (dt * dt * rho)),
             );
             let gain = &*gain;
-            let mut iter = 0;
-            let mut warm_pending = has_warm;
-            // The density solve applies its warm start before any error sweep,
-            // on every particle: the sweep that picks the compressed ones first
-            // cost more than it saved (dam break, 10k: 3.7 -> 3.4 ms per step
-            // in the solve). The divergence solve keeps it: it often needs no
-            // iteration at all, which only that sweep can tell.
-            let blind_warm = matches!(target, Target::Density(_));
-            loop {
-                let (v, density) = (&s.v, &s.density);
-                let sweep = !(blind_warm && warm_pending);
-                if sweep {
-                    // Dρᵢ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ + Σ_b m_b vᵢ·∇W_ib, then κᵢ/ρᵢ from eᵢ ≥ 0.
-                    let (total_error, peak) = s.lists.map_sum(kappa, |i, p, ws| {
-                        let rate = ws.grad_total.dot(v[i]) - gather_dot(&p, v);
-                        let e = match target {
-                            // The residual from earlier steps is corrected
-                            // by at most `max_residual_correction` per step:
-                            // corrected at once, an overlap of 148% (particles
-                            // placed at random) became velocities of 1.9 km/s.
-                            Target::Density(w) => {
-                                (((density[i] - rho0) * w).min(residual_cap) + dt * rate).max(0.0)
-                            }
-                            Target::Divergence => (rate * dt).max(0.0),
-                        };
-                        // κ = e·α/Δt² for both: the divergence error e is Dρ/Dt·Δt.
-                        (e * gain[i], e as f64)
-                    });
-                    let error = (total_error / n.max(1) as f64 / rho0 as f64) as f32;
-                    let peak = (peak / f64::from(rho0)) as f32;
-                    // The mean alone (the paper's and SPlisHSPlasH's criterion)
-                    // let a tall column fall through its own bottom rows: at
-                    // Δx = 0.01 m the dam-break column's compressed rows were so
-                    // few that the mean stayed under 0.1% for 15 steps of free
-                    // fall, and the solve could not stop it after (6% error,
-                    // 46 m/s). The density solve also bounds the largest error.
-                    let peak_ok = match target {
-                        Target::Density(_) => peak <= peak_tol,
-                        Target::Divergence => true,
-                    };
-                    let within = error <= tol && peak_ok;
-                    // At least two iterations (Bender & Koschier 2017, Algorithm 2).
-                    if within && (iter >= 2 || target == Target::Divergence) {
-                        return (iter, None);
-                    }
-                    if iter >= max_iter {
-                        return (iter, (!within).then_some([error, peak]));
-                    }
+            let density = &s.density;
+            let error = Error {
+                target,
+                rho0,
+                residual_cap,
+                dt,
+            };
+            // The mean and largest error of a sweep (fractions of ρ₀), and
+            // whether both are within the tolerances. The mean alone (the
+            // paper's and SPlisHSPlasH's criterion) let a tall column fall
+            // through its own bottom rows: at Δx = 0.01 m the dam-break
+            // column's compressed rows were so few that the mean stayed under
+            // 0.1% for 15 steps of free fall, and the solve could not stop it
+            // after (6% error, 46 m/s). The density solve also bounds the
+            // largest error.
+            let judge = |(total, peak): (f64, f64)| {
+                let error = (total / n.max(1) as f64 / rho0 as f64) as f32;
+                let peak = (peak / f64::from(rho0)) as f32;
+                let peak_ok = match target {
+                    Target::Density(_) => peak <= peak_tol,
+                    Target::Divergence => true,
+                };
+                (error, peak, error <= tol && peak_ok)
+            };
+            if target == Target::Divergence {
+                // Often no iteration is needed at all, which only a sweep that
+                // changes nothing can tell.
+                let v = &s.v;
+                let sums = s.lists.map_sum(kappa, |i, p, ws| {
+                    let e = error.at(i, &p, ws, v, 0, density);
+                    (e, e as f64)
+                });
+                if judge(sums).2 {
+                    return (0, None);
                 }
-                if std::mem::take(&mut warm_pending) {
-                    // Without a sweep, every particle; after one, the compressed ones.
-                    kappa
-                        .par_iter_mut()
-                        .zip(warm.par_iter())
-                        .with_min_len(MIN_CHUNK)
-                        .for_each(|(k, &w)| {
-                            *k = if !sweep || *k > 0.0 {
-                                0.5 * w / scale
-                            } else {
-                                0.0
-                            }
-                        });
-                } else {
-                    iter += 1;
-                }
-                s.pressure
+            }
+            if has_warm {
+                // The density solve, every particle (a sweep to pick the
+                // compressed ones first cost more than it saved: dam break,
+                // 10k, 3.7 -> 3.4 ms per step in the solve); the divergence
+                // solve, those its sweep found diverging.
+                let all = matches!(target, Target::Density(_));
+                kappa
                     .par_iter_mut()
-                    .zip(applied.par_iter_mut())
-                    .zip(kappa.par_iter().zip(density.par_iter()))
+                    .zip(warm.par_iter())
                     .with_min_len(MIN_CHUNK)
-                    .for_each(|((p, a), (&kr, &rho))| {
-                        *p += kr * rho * rho;
-                        *a += kr;
+                    .for_each(|(k, &w)| {
+                        *k = if all || *k > 0.0 {
+                            0.5 * w / scale
+                        } else {
+                            0.0
+                        }
                     });
+                accumulate(&mut s.pressure, applied, kappa, density);
                 // vᵢ −= Δt Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ)∇Wᵢⱼ − Δt (κᵢ/ρᵢ) Σ_b m_b∇W_ib.
-                let kappa = &*kappa;
+                let (kappa, v) = (&*kappa, &s.v);
                 let out = &mut s.scratch_v2;
                 out.resize(n, Vec2::ZERO);
                 s.lists.map(out, |i, p, ws| {
@@ -362,6 +353,47 @@ impl SphSolver {
                 });
                 std::mem::swap(&mut s.v, out);
             }
+            let mass = &s.mass;
+            // One mass for all (every built-in scene): no ratio per pair.
+            let uniform = mass.iter().all(|&m| m == mass[0]);
+            let mut iter = 0;
+            loop {
+                // Particle i's κᵢ/ρᵢ = gainᵢ·eᵢ pushes it by −Δt(κᵢ/ρᵢ)Σⱼ mⱼ∇Wᵢⱼ
+                // (walls included) and each neighbour j by Δt(κᵢ/ρᵢ)mᵢ∇ᵢWᵢⱼ, at once.
+                let sums = s
+                    .lists
+                    .sweep_in_place(&s.bands, &mut s.v, kappa, |i, p, ws, v, off| {
+                        let e = error.at(i, &p, ws, v, off, density);
+                        let q = e * gain[i];
+                        if q > 0.0 {
+                            let c = q * dt;
+                            v[i - off] -= ws.grad_total * c;
+                            let pairs = p.j.iter().zip(p.g.chunks_exact(2));
+                            if uniform {
+                                for (&j, g) in pairs {
+                                    v[j as usize - off] += Vec2::new(g[0], g[1]) * c;
+                                }
+                            } else {
+                                let ci = c * mass[i];
+                                for (&j, g) in pairs {
+                                    let cj = ci / mass[j as usize];
+                                    v[j as usize - off] += Vec2::new(g[0], g[1]) * cj;
+                                }
+                            }
+                        }
+                        (q, e as f64)
+                    });
+                iter += 1;
+                accumulate(&mut s.pressure, applied, kappa, &s.density);
+                let (error, peak, within) = judge(sums);
+                // At least two iterations (Bender & Koschier 2017, Algorithm 2).
+                if within && (iter >= 2 || target == Target::Divergence) {
+                    return (iter, None);
+                }
+                if iter >= max_iter {
+                    return (iter, (!within).then_some([error, peak]));
+                }
+            }
         });
         if keep_warm {
             warm.clear();
@@ -369,4 +401,55 @@ impl SphSolver {
         }
         iterations
     }
+}
+
+/// The error a solve drives to zero, of one particle.
+#[derive(Clone, Copy)]
+struct Error {
+    target: Target,
+    rho0: f32,
+    /// `max_residual_correction`·ρ₀.
+    residual_cap: f32,
+    dt: f32,
+}
+
+impl Error {
+    /// eᵢ ≥ 0 at the velocities `v` (particle j's at `v[j − off]`) from
+    /// Dρᵢ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ + Σ_b m_b vᵢ·∇W_ib.
+    #[inline(always)]
+    fn at(
+        &self,
+        i: usize,
+        p: &Pairs<'_>,
+        ws: &Sums,
+        v: &[Vec2],
+        off: usize,
+        density: &[f32],
+    ) -> f32 {
+        let rate = ws.grad_total.dot(v[i - off]) - gather_dot(p, v, off);
+        match self.target {
+            // The residual from earlier steps is corrected by at most
+            // `max_residual_correction` per step: corrected at once, an
+            // overlap of 148% (particles placed at random) became
+            // velocities of 1.9 km/s.
+            Target::Density(w) => {
+                (((density[i] - self.rho0) * w).min(self.residual_cap) + self.dt * rate).max(0.0)
+            }
+            // κ = e·α/Δt² for both: the divergence error e is Dρ/Dt·Δt.
+            Target::Divergence => (rate * self.dt).max(0.0),
+        }
+    }
+}
+
+/// p += κρ² (κ/ρ given) and the κ/ρ applied, per particle.
+fn accumulate(pressure: &mut [f32], applied: &mut [f32], kappa: &[f32], density: &[f32]) {
+    pressure
+        .par_iter_mut()
+        .zip(applied.par_iter_mut())
+        .zip(kappa.par_iter().zip(density.par_iter()))
+        .with_min_len(MIN_CHUNK)
+        .for_each(|((p, a), (&kr, &rho))| {
+            *p += kr * rho * rho;
+            *a += kr;
+        });
 }

@@ -12,8 +12,9 @@
 
 use super::Boundary;
 use crate::kernels::Kernel;
+use crate::lanes::split_ranges;
 use crate::lanes::{LANES, Lanes, Pack, for_each_chunk, lane, recip, rsqrt, total};
-use crate::neighbours::CellGrid;
+use crate::neighbours::{Band, CellGrid};
 use glam::Vec2;
 use rayon::prelude::*;
 
@@ -345,6 +346,57 @@ impl PairLists {
     }
 }
 
+impl PairLists {
+    /// Visits every particle once, band by band, each band's particles in
+    /// sorted order, with read and write access to the velocities of its whole
+    /// neighbourhood: `visit(i, pairs, sums, view, off)` (velocity of j at
+    /// `view[j - off]`) returns particle i's result, stored into `out[i]`, and
+    /// its error, summed and maximised as in [`PairLists::map_sum`]. A visit
+    /// sees the velocities that the visits before it left: a Gauss–Seidel
+    /// sweep. Even bands run in parallel, then odd ones, whose neighbourhoods
+    /// are disjoint ([`Band::around`]); the order of the visits, hence the
+    /// result, does not depend on the thread count.
+    pub fn sweep_in_place<T: Send>(
+        &mut self,
+        bands: &[Band],
+        v: &mut [Vec2],
+        out: &mut [T],
+        visit: impl Fn(usize, Pairs<'_>, &Sums, &mut [Vec2], usize) -> (T, f64) + Sync,
+    ) -> (f64, f64) {
+        let (blocks, sums) = (&self.blocks, &self.sums);
+        self.partial.resize(bands.len(), (0.0, 0.0));
+        let mut outs = split_ranges(out, bands.iter().map(|b| b.own.clone())).into_iter();
+        let mut partials = self.partial.iter_mut();
+        // Each band's view of the outputs and its partial sums, by parity.
+        let mut by_parity: [Vec<_>; 2] = [Vec::new(), Vec::new()];
+        for (b, band) in bands.iter().enumerate() {
+            let o = outs.next().expect("one output view per band");
+            let part = partials.next().expect("one partial per band");
+            by_parity[b % 2].push((band, o, part));
+        }
+        for work in by_parity {
+            let views = split_ranges(&mut *v, work.iter().map(|(b, ..)| b.around.clone()));
+            work.into_par_iter()
+                .zip(views)
+                .for_each(|((band, out, partial), view)| {
+                    let off = band.around.start;
+                    let (mut s, mut m) = (0.0, 0.0f64);
+                    for (i, o) in band.own.clone().zip(out.iter_mut()) {
+                        let p = blocks[i / BLOCK].pairs(i % BLOCK);
+                        let (r, e) = visit(i, p, &sums[i], view, off);
+                        *o = r;
+                        s += e;
+                        m = m.max(e);
+                    }
+                    *partial = (s, m);
+                });
+        }
+        self.partial
+            .iter()
+            .fold((0.0, 0.0), |(s, m), &(ps, pm)| (s + ps, m.max(pm)))
+    }
+}
+
 /// The sweeps' vector type: the gradients of two pairs, [x₀, y₀, x₁, y₁].
 type Quad = wide::f32x4;
 
@@ -373,10 +425,10 @@ fn gather_quads(p: &Pairs<'_>, term: impl Fn(usize) -> [f32; 2]) -> (Quad, Quad,
     (lo, hi, rest)
 }
 
-/// Σₖ mⱼ∇Wᵢⱼ·a[jₖ] over the pairs `p`.
+/// Σₖ mⱼ∇Wᵢⱼ·a[jₖ] over the pairs `p`, a[j] at `a[j − off]`.
 #[inline(always)]
-pub(super) fn gather_dot(p: &Pairs<'_>, a: &[Vec2]) -> f32 {
-    let (lo, hi, rest) = gather_quads(p, |j| a[j].to_array());
+pub(super) fn gather_dot(p: &Pairs<'_>, a: &[Vec2], off: usize) -> f32 {
+    let (lo, hi, rest) = gather_quads(p, |j| a[j - off].to_array());
     let (l, h) = (lo.to_array(), hi.to_array());
     ((l[0] + l[2]) + (h[0] + h[2])) + ((l[1] + l[3]) + (h[1] + h[3])) + (rest[0] + rest[1])
 }
@@ -498,7 +550,7 @@ mod tests {
             }
             let tol = 1e-5 * (1.0 + len as f64);
             assert!(
-                (gather_dot(&p, &a) as f64 - dot).abs() < tol,
+                (gather_dot(&p, &a, 0) as f64 - dot).abs() < tol,
                 "dot, {len} pairs"
             );
             let v = gather_scale(&p, &s);

@@ -157,10 +157,12 @@ pub struct SphParams {
     /// the floor in its first steps at Δx = 0.01 m (the dam break's front then
     /// ran 23% ahead of Martin & Moyce instead of 20%); most later steps take 2–14.
     pub max_iterations: u32,
-    /// DFSPH: relaxation ω of both solves' updates, κ = ω·e·α/Δt², 0.1 ..= 1.
-    /// Default 0.5: against ω = 1 far less pressure noise for the same work
-    /// (see `sph::dfsph`); 0.7 takes 12% less time on the dam break, with the
-    /// hydrostatic tank's pressure error 4.9% instead of 4.2%.
+    /// DFSPH: relaxation ω of both solves' Gauss–Seidel updates,
+    /// κ = ω·e·α/Δt², 0.1 ..= 1. Default 0.8: at 0.9 and 1 each particle's
+    /// correction overshoots, and the hydrostatic tank stepped to frames of
+    /// 0.01 s kept moving (0.13 and 0.16 m/s over 3–6 s, against 0.026 at 0.8
+    /// and 0.033 at 0.6); lower takes more iterations (dam break, 10k: 3.5 a
+    /// step at 0.8, 3.9 at 0.7).
     pub relaxation: f32,
     /// DFSPH: largest part of a particle's density error left by earlier
     /// steps (ρ − ρ₀, a fraction of ρ₀) that one step's density solve
@@ -227,7 +229,7 @@ impl Default for SphParams {
             peak_density_tolerance: 0.0075,
             max_iterations: 1000,
             divergence_tolerance: 1e-3,
-            relaxation: 0.5,
+            relaxation: 0.8,
             max_residual_correction: 0.02,
             periodic_x: false,
             wall_velocity: WallVelocity::Zero,
@@ -439,7 +441,7 @@ impl SphParams {
                 "",
                 0.1,
                 1.0,
-                "DFSPH: relaxation of the pressure solves' updates; higher converges in fewer iterations, with noisier pressure."
+                "DFSPH: relaxation of the pressure solves' Gauss–Seidel updates; higher converges in fewer iterations, above 0.8 with overshoot (a tank at rest keeps moving)."
             ),
             param!(
                 SphParams,

@@ -68,10 +68,10 @@ def scene(dx, until, xsph, boundary_method):
             "kernel": 0,  # cubic spline
             "gradKernel": 0,
             "gravitation": [0.0, -9.81, 0.0],
-            # SPlisHSPlasH's CFL step is cflFactor * 0.4 * (2r) / v_max; 0.75 gives
-            # flot's 0.3 * dx / v_max. Same 5 ms cap as flot's max_dt.
+            # SPlisHSPlasH's CFL step is cflFactor * 0.4 * (2r) / v_max; 1 gives
+            # flot's DFSPH 0.4 * dx / v_max. Same 5 ms cap as flot's max_dt.
             "cflMethod": 1,
-            "cflFactor": 0.75,
+            "cflFactor": 1.0,
             "cflMaxTimeStepSize": 0.005,
             # Tolerances in percent: 0.1 % = flot's 1e-3 (density and divergence).
             "maxIterations": 100,

@@ -604,15 +604,23 @@ impl Scene {
     /// `--set blocks.0.height=2.8` on the dam break raises it from 62.6 to
     /// 74.1 m/s, as a scene file with that column gets, instead of keeping
     /// the 2 m column's (a Mach number 18% higher, a density error 40%
-    /// larger). A sound speed set by the user, or k, is kept.
+    /// larger). A sound speed set by the user, or k, is kept. And the SPH
+    /// Courant number, the method's default: `--set solver.method=dfsph` on
+    /// the dam break gives DFSPH's 0.4, not WCSPH's 0.3.
     pub fn refresh_automatic(&mut self, before: &Scene) {
-        if let (SolverConfig::Sph(old), SolverConfig::Sph(new)) = (&before.solver, &mut self.solver)
-            && old.pressure_coefficient.is_none()
+        let (SolverConfig::Sph(old), SolverConfig::Sph(new)) = (&before.solver, &mut self.solver)
+        else {
+            return;
+        };
+        if old.pressure_coefficient.is_none()
             && new.pressure_coefficient.is_none()
             && old.sound_speed == Some(before.automatic_sound_speed())
             && new.sound_speed == old.sound_speed
         {
             new.sound_speed = None;
+        }
+        if old.cfl == Some(old.method.default_cfl()) && new.cfl == old.cfl {
+            new.cfl = None;
         }
     }
 
@@ -847,6 +855,26 @@ mod tests {
         s.set_path("blocks.0.height", "1.5").expect("valid");
         s.set_path("gravity", "[0.0, -9.81]").expect("valid");
         assert_eq!(c(&s), 50.0);
+    }
+
+    /// The default Courant number follows the method; one the user set does not.
+    #[test]
+    fn default_courant_number_follows_the_method() {
+        let cfl = |s: &Scene| match &s.solver {
+            SolverConfig::Sph(p) => p.cfl.expect("resolved"),
+            _ => unreachable!("an SPH scene"),
+        };
+        let mut s = Scene::builtin("dam-break").expect("built-in");
+        assert_eq!(cfl(&s), 0.3);
+        s.set_path("solver.method", "\"dfsph\"").expect("valid");
+        assert_eq!(cfl(&s), 0.4);
+        s.set_path("solver.method", "\"wcsph\"").expect("valid");
+        assert_eq!(cfl(&s), 0.3);
+        s.set_path("solver.cfl", "0.25").expect("valid");
+        s.set_path("solver.method", "\"dfsph\"").expect("valid");
+        assert_eq!(cfl(&s), 0.25);
+        let err = s.set_path("solver.cfl", "0").expect_err("out of range");
+        assert!(err.to_string().contains("solver.cfl"), "{err}");
     }
 
     #[test]

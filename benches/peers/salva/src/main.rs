@@ -96,8 +96,9 @@ fn main() {
     let gravity = Vector2::new(0.0, -9.81);
     // salva 0.11's TimestepManager::compute_substep returns the whole step (its CFL
     // code is commented out), so the runner chooses dt as flot's DFSPH does:
-    // dt = min(max_dt, cfl·Δx/v_max), cfl = 0.3, and stops exactly at `until`.
-    let cfl = arg(&args, "--cfl", 0.3);
+    // dt = min(max_dt, cfl·Δx/v_max), cfl = 0.4 (flot's DFSPH default, Bender &
+    // Koschier's value), and stops exactly at `until`.
+    let cfl = arg(&args, "--cfl", 0.4);
     let (mut substeps, mut time) = (0usize, 0.0f64);
     let cpu0 = cpu_seconds();
     let t0 = Instant::now();

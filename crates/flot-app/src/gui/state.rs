@@ -325,6 +325,8 @@ impl AppState {
         if next == self.scene {
             return Ok(());
         }
+        // As `Scene::set_path` does: a value derived automatically follows the edit.
+        next.refresh_automatic(&self.scene);
         match self.sim.set_scene(next) {
             Ok(restarted) => {
                 self.scene = self.sim.scene().clone();

@@ -198,7 +198,7 @@ pub struct SphSolver {
 /// that a step's fall under `a` moves a particle by a quarter of ε·Δx at most.
 ///
 /// Without it DFSPH's step was capped at `max_dt` (5 ms) only. From rest
-/// with p = 0, a column falls onto its bottom rows while the Jacobi-like sweeps
+/// with p = 0, a column falls onto its bottom rows while Jacobi-like sweeps (as they were)
 /// carry the pressure up it about one neighbour per iteration, and at fine
 /// spacing 5 ms (2.5 ms where frames halved it) let the start go wrong: the dam
 /// break at Δx = 0.005 m (400 rows) reached 35% density error and 17 kJ of
@@ -965,7 +965,7 @@ impl SphSolver {
                     SphMethod::Wcsph => p.effective_sound_speed(),
                     SphMethod::Dfsph => 0.0,
                 };
-                let mut dt = p.cfl * p.spacing / (c + self.max_speed);
+                let mut dt = p.courant() * p.spacing / (c + self.max_speed);
                 if p.viscosity > 0.0 {
                     dt = dt.min(0.125 * l * l / p.viscosity);
                 }

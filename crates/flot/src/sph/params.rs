@@ -18,6 +18,21 @@ pub enum SphMethod {
     Dfsph,
 }
 
+impl SphMethod {
+    /// The default Courant number. DFSPH takes 0.4, as Bender & Koschier
+    /// (2017) do: its steps are bounded by the flow speed, and a longer step
+    /// costs pressure iterations rather than stability (the 10k dam break to
+    /// 0.5 s: 499 steps at 0.3, 397 at 0.4, the largest density error 0.42%
+    /// and 0.37%; `flot validate`'s dam-break-dfsph fronts within 0.1% of
+    /// each other).
+    pub fn default_cfl(self) -> f32 {
+        match self {
+            SphMethod::Wcsph => 0.3,
+            SphMethod::Dfsph => 0.4,
+        }
+    }
+}
+
 /// How WCSPH gets each particle's density.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -117,8 +132,11 @@ pub struct SphParams {
     /// Fraction of the normal velocity kept when a particle bounces off a wall, 0 ..= 1.
     /// Default 0.5.
     pub collision_damping: f32,
-    /// Courant number on Δx/(c + |v|max), 0.01 ..= 1. Default 0.3.
-    pub cfl: f32,
+    /// Courant number on Δx/(c + |v|max), 0.01 ..= 1. Default unset, filled
+    /// when the scene is checked with the method's: 0.3 for WCSPH, 0.4 for
+    /// DFSPH (Bender & Koschier 2017's value; see [`SphParams::courant`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cfl: Option<f32>,
     /// Fixed time step (s), 1e-7 ..= 0.1; unset: adaptive. Default unset.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fixed_dt: Option<f32>,
@@ -219,7 +237,7 @@ impl Default for SphParams {
             density_reinit: 20,
             walls: WallMode::Particles,
             collision_damping: 0.5,
-            cfl: 0.3,
+            cfl: None,
             fixed_dt: None,
             max_dt: 0.005,
             max_density_ratio: 5.0,
@@ -347,15 +365,19 @@ impl SphParams {
                 1.0,
                 "Fraction of the normal velocity kept when bouncing off a wall."
             ),
-            param!(
-                SphParams,
-                cfl,
-                "CFL number",
-                "",
-                0.01,
-                1.0,
-                "Time step = CFL·Δx/(c + |v|max), also bounded by viscous and force limits."
-            ),
+            crate::params::ParamSpec {
+                log: false,
+                ..param!(
+                    SphParams,
+                    cfl,
+                    "CFL number",
+                    "",
+                    0.01,
+                    1.0,
+                    "Time step = CFL·Δx/(c + |v|max), also bounded by viscous and force limits. Default 0.3 (WCSPH), 0.4 (DFSPH).",
+                    opt
+                )
+            },
             param!(
                 SphParams,
                 fixed_dt,
@@ -518,10 +540,17 @@ impl SphParams {
         }
     }
 
-    /// Fills the sound speed: derived from k = pressure_coefficient when that is
-    /// set (k wins), else `automatic` ([`SphParams::automatic_sound_speed`] of
-    /// the scene) when unset.
+    /// The Courant number: `cfl`, or when unset the method's
+    /// ([`SphMethod::default_cfl`]).
+    pub fn courant(&self) -> f32 {
+        self.cfl.unwrap_or(self.method.default_cfl())
+    }
+
+    /// Fills the Courant number ([`SphParams::courant`]) and the sound speed:
+    /// derived from k = pressure_coefficient when that is set (k wins), else
+    /// `automatic` ([`SphParams::automatic_sound_speed`] of the scene) when unset.
     pub fn resolve(&mut self, automatic: f32) {
+        self.cfl = Some(self.courant());
         if let Some(k) = self.pressure_coefficient {
             self.sound_speed = Some((self.gamma * k / self.rest_density).sqrt());
         } else if self.sound_speed.is_none() {

@@ -290,7 +290,7 @@ impl SphSolver {
             );
             let gain = &*gain;
             let density = &s.density;
-            let error = Error {
+            let residual = Residual {
                 target,
                 rho0,
                 residual_cap,
@@ -318,7 +318,7 @@ impl SphSolver {
                 // changes nothing can tell.
                 let v = &s.v;
                 let sums = s.lists.map_sum(kappa, |i, p, ws| {
-                    let e = error.at(i, &p, ws, v, 0, density);
+                    let e = residual.at(i, &p, ws, v, 0, density);
                     (e, e as f64)
                 });
                 if judge(sums).2 {
@@ -363,7 +363,7 @@ impl SphSolver {
                 let sums = s
                     .lists
                     .sweep_in_place(&s.bands, &mut s.v, kappa, |i, p, ws, v, off| {
-                        let e = error.at(i, &p, ws, v, off, density);
+                        let e = residual.at(i, &p, ws, v, off, density);
                         let q = e * gain[i];
                         if q > 0.0 {
                             let c = q * dt;
@@ -405,7 +405,7 @@ impl SphSolver {
 
 /// The error a solve drives to zero, of one particle.
 #[derive(Clone, Copy)]
-struct Error {
+struct Residual {
     target: Target,
     rho0: f32,
     /// `max_residual_correction`·ρ₀.
@@ -413,7 +413,7 @@ struct Error {
     dt: f32,
 }
 
-impl Error {
+impl Residual {
     /// eᵢ ≥ 0 at the velocities `v` (particle j's at `v[j − off]`) from
     /// Dρᵢ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ + Σ_b m_b vᵢ·∇W_ib.
     #[inline(always)]

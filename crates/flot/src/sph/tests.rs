@@ -93,6 +93,66 @@ fn dfsph_tank_stays_at_rest_when_stepped_to_frames() {
     }
 }
 
+/// The Gauss–Seidel sweeps push each neighbour j by Δt(κᵢ/ρᵢ)mᵢ∇ᵢWᵢⱼ, the
+/// reaction to particle i's own push: with particles of two masses (blocks of
+/// two spacings, pressed into each other), no gravity and the walls out of
+/// reach, the momentum stays zero. Pushing j by the gradient weighted with its
+/// own mass, as the lists store it, leaves 0.13 of Σ m|v| (this: 9e-9).
+#[test]
+fn dfsph_sweeps_conserve_momentum_with_two_masses() {
+    let mut scene = sim(
+        "hydrostatic",
+        &[
+            ("solver.method", "\"dfsph\""),
+            ("solver.spacing", "0.02"),
+            ("gravity", "[0.0, 0.0]"),
+        ],
+    )
+    .scene()
+    .clone();
+    let mut b = scene.blocks[0].clone();
+    (b.x, b.y, b.width, b.height, b.spacing) = (0.3, 0.35, 0.2, 0.3, Some(0.03));
+    scene.blocks[0].x = 0.49;
+    scene.blocks[0].y = 0.35;
+    scene.blocks[0].width = 0.2;
+    scene.blocks[0].height = 0.3;
+    scene.blocks.push(b);
+    let mut s = Simulation::new(scene).expect("builds");
+    let p = s.particles().expect("particles");
+    let (lo, hi) = p
+        .mass
+        .iter()
+        .fold((f32::MAX, 0.0f32), |(l, h), &m| (l.min(m), h.max(m)));
+    assert!(hi > 2.0 * lo, "two masses: {lo} and {hi}");
+    for _ in 0..10 {
+        s.step().expect("stable");
+    }
+    let p = s.particles().expect("particles");
+    let (mut total, mut size) = (glam::DVec2::ZERO, 0.0);
+    for (v, &m) in p.velocity.iter().zip(p.mass.iter()) {
+        total += v.as_dvec2() * f64::from(m);
+        size += f64::from(v.length()) * f64::from(m);
+    }
+    let h = match &s.scene().solver {
+        SolverConfig::Sph(p) => f64::from(p.support_radius()),
+        _ => unreachable!("an SPH scene"),
+    };
+    let near_wall = p.position.iter().any(|x| {
+        let x = x.as_dvec2();
+        x.min_element() < h || 1.0 - x.x < h || 1.2 - x.y < h
+    });
+    assert!(!near_wall, "a particle came within h of a wall");
+    assert!(size > 1e-3, "the blocks push each other: Σ m|v| = {size}");
+    eprintln!(
+        "DFSPH, two masses: |Σ m v| / Σ m|v| = {:.2e}",
+        total.length() / size
+    );
+    assert!(
+        total.length() < 1e-5 * size,
+        "momentum {total} against {size}"
+    );
+}
+
 /// The relaxation is a real knob: a higher ω reaches the same tolerance in
 /// fewer iterations over the same dam break.
 #[test]

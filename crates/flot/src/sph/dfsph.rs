@@ -331,18 +331,22 @@ impl SphSolver {
                 // 10k, 3.7 -> 3.4 ms per step in the solve); the divergence
                 // solve, those its sweep found diverging.
                 let all = matches!(target, Target::Density(_));
+                // p += κρ² (κ/ρ given) and the κ/ρ applied, along.
                 kappa
                     .par_iter_mut()
                     .zip(warm.par_iter())
+                    .zip(s.pressure.par_iter_mut().zip(applied.par_iter_mut()))
+                    .zip(density.par_iter())
                     .with_min_len(MIN_CHUNK)
-                    .for_each(|(k, &w)| {
+                    .for_each(|(((k, &w), (p, a)), &rho)| {
                         *k = if all || *k > 0.0 {
                             0.5 * w / scale
                         } else {
                             0.0
-                        }
+                        };
+                        *p += *k * rho * rho;
+                        *a += *k;
                     });
-                accumulate(&mut s.pressure, applied, kappa, density);
                 // vᵢ −= Δt Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ)∇Wᵢⱼ − Δt (κᵢ/ρᵢ) Σ_b m_b∇W_ib.
                 let (kappa, v) = (&*kappa, &s.v);
                 let out = &mut s.scratch_v2;
@@ -360,9 +364,11 @@ impl SphSolver {
             loop {
                 // Particle i's κᵢ/ρᵢ = gainᵢ·eᵢ pushes it by −Δt(κᵢ/ρᵢ)Σⱼ mⱼ∇Wᵢⱼ
                 // (walls included) and each neighbour j by Δt(κᵢ/ρᵢ)mᵢ∇ᵢWᵢⱼ, at once.
-                let sums = s
-                    .lists
-                    .sweep_in_place(&s.bands, &mut s.v, kappa, |i, p, ws, v, off| {
+                let sums = s.lists.sweep_in_place(
+                    &s.bands,
+                    &mut s.v,
+                    [&mut s.pressure, applied],
+                    |i, p, ws, v, off| {
                         let e = residual.at(i, &p, ws, v, off, density);
                         let q = e * gain[i];
                         if q > 0.0 {
@@ -381,10 +387,10 @@ impl SphSolver {
                                 }
                             }
                         }
-                        (q, e as f64)
-                    });
+                        ([q * density[i] * density[i], q], e as f64)
+                    },
+                );
                 iter += 1;
-                accumulate(&mut s.pressure, applied, kappa, &s.density);
                 let (error, peak, within) = judge(sums);
                 // At least two iterations (Bender & Koschier 2017, Algorithm 2).
                 if within && (iter >= 2 || target == Target::Divergence) {
@@ -439,17 +445,4 @@ impl Residual {
             Target::Divergence => (rate * self.dt).max(0.0),
         }
     }
-}
-
-/// p += κρ² (κ/ρ given) and the κ/ρ applied, per particle.
-fn accumulate(pressure: &mut [f32], applied: &mut [f32], kappa: &[f32], density: &[f32]) {
-    pressure
-        .par_iter_mut()
-        .zip(applied.par_iter_mut())
-        .zip(kappa.par_iter().zip(density.par_iter()))
-        .with_min_len(MIN_CHUNK)
-        .for_each(|((p, a), (&kr, &rho))| {
-            *p += kr * rho * rho;
-            *a += kr;
-        });
 }

@@ -350,27 +350,30 @@ impl PairLists {
     /// Visits every particle once, band by band, each band's particles in
     /// sorted order, with read and write access to the velocities of its whole
     /// neighbourhood: `visit(i, pairs, sums, view, off)` (velocity of j at
-    /// `view[j - off]`) returns particle i's result, stored into `out[i]`, and
-    /// its error, summed and maximised as in [`PairLists::map_sum`]. A visit
+    /// `view[j - off]`) returns particle i's results, added into `out[k][i]`,
+    /// and its error, summed and maximised as in [`PairLists::map_sum`]. A visit
     /// sees the velocities that the visits before it left: a Gauss–Seidel
     /// sweep. Even bands run in parallel, then odd ones, whose neighbourhoods
     /// are disjoint ([`Band::around`]); the order of the visits, hence the
     /// result, does not depend on the thread count.
-    pub fn sweep_in_place<T: Send>(
+    pub fn sweep_in_place<const N: usize>(
         &mut self,
         bands: &[Band],
         v: &mut [Vec2],
-        out: &mut [T],
-        visit: impl Fn(usize, Pairs<'_>, &Sums, &mut [Vec2], usize) -> (T, f64) + Sync,
+        out: [&mut [f32]; N],
+        visit: impl Fn(usize, Pairs<'_>, &Sums, &mut [Vec2], usize) -> ([f32; N], f64) + Sync,
     ) -> (f64, f64) {
         let (blocks, sums) = (&self.blocks, &self.sums);
         self.partial.resize(bands.len(), (0.0, 0.0));
-        let mut outs = split_ranges(out, bands.iter().map(|b| b.own.clone())).into_iter();
+        let mut outs =
+            out.map(|o| split_ranges(o, bands.iter().map(|b| b.own.clone())).into_iter());
         let mut partials = self.partial.iter_mut();
-        // Each band's view of the outputs and its partial sums, by parity.
+        // Each band's views of the outputs and its partial sums, by parity.
         let mut by_parity: [Vec<_>; 2] = [Vec::new(), Vec::new()];
         for (b, band) in bands.iter().enumerate() {
-            let o = outs.next().expect("one output view per band");
+            let o = outs
+                .each_mut()
+                .map(|it| it.next().expect("one output view per band"));
             let part = partials.next().expect("one partial per band");
             by_parity[b % 2].push((band, o, part));
         }
@@ -378,13 +381,15 @@ impl PairLists {
             let views = split_ranges(&mut *v, work.iter().map(|(b, ..)| b.around.clone()));
             work.into_par_iter()
                 .zip(views)
-                .for_each(|((band, out, partial), view)| {
+                .for_each(|((band, mut out, partial), view)| {
                     let off = band.around.start;
                     let (mut s, mut m) = (0.0, 0.0f64);
-                    for (i, o) in band.own.clone().zip(out.iter_mut()) {
+                    for (k, i) in band.own.clone().enumerate() {
                         let p = blocks[i / BLOCK].pairs(i % BLOCK);
                         let (r, e) = visit(i, p, &sums[i], view, off);
-                        *o = r;
+                        for (o, r) in out.iter_mut().zip(r) {
+                            o[k] += r;
+                        }
                         s += e;
                         m = m.max(e);
                     }

@@ -31,9 +31,10 @@
 //! Particles are visited band by band of cell rows, bottom to top, even bands in
 //! parallel, then odd ones ([`super::pairs::PairLists::sweep_in_place`]): the
 //! result does not depend on the thread count. One sweep (a gather and a scatter
-//! per pair) costs about what a Jacobi iteration's two sweeps did, and carries a
-//! correction through the whole band: on the 10k dam break 3.5 iterations a step
-//! instead of 5.4 (Jacobi, ω = 0.5), at the same tolerances.
+//! per pair) costs about 1.3 times a Jacobi iteration's two gather sweeps, and
+//! carries a correction through the whole band: on the 10k dam break at the
+//! Courant number 0.3, 3.5 iterations a step instead of 5.4 (Jacobi, ω = 0.5),
+//! at the same tolerances.
 
 use super::pairs::{Pairs, Sums, gather_dot, gather_scale, viscous_sums};
 use super::{MIN_CHUNK, SphSolver};
@@ -358,7 +359,7 @@ impl SphSolver {
                 std::mem::swap(&mut s.v, out);
             }
             let mass = &s.mass;
-            // One mass for all (every built-in scene): no ratio per pair.
+            // One mass for all (blocks of one spacing): no ratio per pair.
             let uniform = mass.iter().all(|&m| m == mass[0]);
             let mut iter = 0;
             loop {

@@ -327,6 +327,19 @@ pub fn for_each_band<T: Send, const N: usize>(
 /// per band), handed to `f` mutably as its fourth argument.
 pub fn for_each_band_with<T: Send, E: Send, const N: usize>(
     bands: &[Band],
+    acc: [&mut [T]; N],
+    own: &mut [E],
+    f: impl Fn(usize, &Band, [&mut [T]; N], &mut E) + Sync,
+) {
+    for_each_band_over(bands, |b| b.write.clone(), acc, own, f);
+}
+
+/// [`for_each_band_with`] with the views of `acc` over `range(band)`, one of
+/// the band's ranges whose same-parity instances are disjoint (`write` or
+/// `around`).
+pub fn for_each_band_over<T: Send, E: Send, const N: usize>(
+    bands: &[Band],
+    range: impl Fn(&Band) -> Range<usize>,
     mut acc: [&mut [T]; N],
     own: &mut [E],
     f: impl Fn(usize, &Band, [&mut [T]; N], &mut E) + Sync,
@@ -336,7 +349,7 @@ pub fn for_each_band_with<T: Send, E: Send, const N: usize>(
         let mine: Vec<(usize, &Band)> = bands.iter().enumerate().skip(parity).step_by(2).collect();
         let mut splits = acc
             .each_mut()
-            .map(|a| split_ranges(a, mine.iter().map(|(_, b)| b.write.clone())).into_iter());
+            .map(|a| split_ranges(a, mine.iter().map(|(_, b)| range(b))).into_iter());
         let views: Vec<[&mut [T]; N]> = mine
             .iter()
             .map(|_| {

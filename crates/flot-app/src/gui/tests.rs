@@ -61,6 +61,35 @@ fn viscosity_and_particle_count_change_the_simulation() {
     assert_eq!(st.scene, st.defaults);
 }
 
+/// The panel's method choice edits the solver directly (not through
+/// `set_path`): the Courant number follows the method while it is the
+/// method's default, and one the user set stays.
+#[test]
+fn method_choice_brings_its_default_courant_number() {
+    let mut st = AppState::new(small_dam(), "dam-break").expect("valid");
+    let set = |st: &mut AppState, m: flot::sph::SphMethod| {
+        st.edit(|s| {
+            if let SolverConfig::Sph(p) = &mut s.solver {
+                p.method = m;
+            }
+        })
+        .expect("accepted")
+    };
+    let cfl = |st: &AppState| match &st.sim.scene().solver {
+        SolverConfig::Sph(p) => p.cfl.expect("resolved"),
+        _ => panic!("an SPH scene"),
+    };
+    assert_eq!(cfl(&st), 0.3);
+    set(&mut st, flot::sph::SphMethod::Dfsph);
+    assert_eq!(cfl(&st), 0.4);
+    set(&mut st, flot::sph::SphMethod::Wcsph);
+    assert_eq!(cfl(&st), 0.3);
+    st.edit(|s| s.set_path("solver.cfl", "0.2").expect("in range"))
+        .expect("accepted");
+    set(&mut st, flot::sph::SphMethod::Dfsph);
+    assert_eq!(cfl(&st), 0.2);
+}
+
 #[test]
 fn saved_scene_reloads_identically() {
     let mut st = AppState::new(small_dam(), "dam-break").expect("valid");

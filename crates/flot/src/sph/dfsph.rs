@@ -31,7 +31,7 @@
 //! Particles are visited band by band of cell rows, bottom to top, even bands in
 //! parallel, then odd ones ([`super::pairs::PairLists::sweep_in_place`]): the
 //! result does not depend on the thread count. One sweep (a gather and a scatter
-//! per pair) costs about 1.3 times a Jacobi iteration's two gather sweeps, and
+//! per pair) costs about 1.1 times a Jacobi iteration's two gather sweeps, and
 //! carries a correction through the whole band: on the 10k dam break at the
 //! Courant number 0.3, 3.5 iterations a step instead of 5.4 (Jacobi, ω = 0.5),
 //! at the same tolerances.

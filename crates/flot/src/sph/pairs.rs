@@ -12,7 +12,7 @@
 
 use super::Boundary;
 use crate::kernels::Kernel;
-use crate::lanes::split_ranges;
+use crate::lanes::for_each_band_over;
 use crate::lanes::{LANES, Lanes, Pack, for_each_chunk, lane, recip, rsqrt, total};
 use crate::neighbours::{Band, CellGrid};
 use glam::Vec2;
@@ -364,41 +364,50 @@ impl PairLists {
         visit: impl Fn(usize, Pairs<'_>, &Sums, &mut [Vec2], usize) -> ([f32; N], f64) + Sync,
     ) -> (f64, f64) {
         let (blocks, sums) = (&self.blocks, &self.sums);
-        self.partial.resize(bands.len(), (0.0, 0.0));
-        let mut outs =
-            out.map(|o| split_ranges(o, bands.iter().map(|b| b.own.clone())).into_iter());
-        let mut partials = self.partial.iter_mut();
-        // Each band's views of the outputs and its partial sums, by parity.
-        let mut by_parity: [Vec<_>; 2] = [Vec::new(), Vec::new()];
-        for (b, band) in bands.iter().enumerate() {
-            let o = outs
-                .each_mut()
-                .map(|it| it.next().expect("one output view per band"));
-            let part = partials.next().expect("one partial per band");
-            by_parity[b % 2].push((band, o, part));
-        }
-        for work in by_parity {
-            let views = split_ranges(&mut *v, work.iter().map(|(b, ..)| b.around.clone()));
-            work.into_par_iter()
-                .zip(views)
-                .for_each(|((band, mut out, partial), view)| {
-                    let off = band.around.start;
-                    let (mut s, mut m) = (0.0, 0.0f64);
-                    for (k, i) in band.own.clone().enumerate() {
-                        let p = blocks[i / BLOCK].pairs(i % BLOCK);
-                        let (r, e) = visit(i, p, &sums[i], view, off);
-                        for (o, r) in out.iter_mut().zip(r) {
-                            o[k] += r;
-                        }
-                        s += e;
-                        m = m.max(e);
-                    }
-                    *partial = (s, m);
-                });
-        }
-        self.partial
+        // Each band's views of the outputs (over the particles it owns) and
+        // its partial sums.
+        let mut outs = out.map(|o| {
+            let mut rest = &mut o[..];
+            bands
+                .iter()
+                .map(|b| {
+                    let (view, tail) = std::mem::take(&mut rest).split_at_mut(b.own.len());
+                    rest = tail;
+                    view
+                })
+                .collect::<Vec<_>>()
+                .into_iter()
+        });
+        let mut states: Vec<_> = bands
             .iter()
-            .fold((0.0, 0.0), |(s, m), &(ps, pm)| (s + ps, m.max(pm)))
+            .map(|_| {
+                let o = outs
+                    .each_mut()
+                    .map(|it| it.next().expect("one output view per band"));
+                (o, (0.0, 0.0f64))
+            })
+            .collect();
+        for_each_band_over(
+            bands,
+            |b| b.around.clone(),
+            [v],
+            &mut states,
+            |_, band, [view], (out, (s, m))| {
+                let off = band.around.start;
+                for (k, i) in band.own.clone().enumerate() {
+                    let p = blocks[i / BLOCK].pairs(i % BLOCK);
+                    let (r, e) = visit(i, p, &sums[i], view, off);
+                    for (o, r) in out.iter_mut().zip(r) {
+                        o[k] += r;
+                    }
+                    *s += e;
+                    *m = m.max(e);
+                }
+            },
+        );
+        states
+            .iter()
+            .fold((0.0, 0.0), |(s, m), (_, (ps, pm))| (s + ps, m.max(*pm)))
     }
 }
 

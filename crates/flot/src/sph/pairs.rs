@@ -76,6 +76,29 @@ impl Scratch {
 }
 
 impl Block {
+    /// Room in the lists for pairs up to `len`. They only grow: the memory
+    /// of the largest build is kept, and a build writes no zeros first.
+    #[inline(always)]
+    fn reserve(&mut self, len: usize) {
+        if self.j.len() < len {
+            let len = len.max(2 * self.j.len());
+            self.j.resize(len, 0);
+            self.w.resize(len, 0.0);
+            self.f.resize(len, 0.0);
+            self.g.resize(2 * len, 0.0);
+        }
+    }
+
+    /// Pairs in this build's lists.
+    fn pairs_total(&self) -> u64 {
+        u64::from(
+            *self
+                .start
+                .last()
+                .expect("a built block has its first start"),
+        )
+    }
+
     #[inline(always)]
     fn pairs(&self, k: usize) -> Pairs<'_> {
         let r = self.start[k] as usize..self.start[k + 1] as usize;
@@ -178,24 +201,32 @@ impl PairLists {
             .zip(alpha.par_chunks_mut(BLOCK))
             .zip(self.sums.par_chunks_mut(BLOCK))
             .for_each(|(((block, density), alpha), sums)| {
+                // The lists only grow (to the largest this block has held):
+                // `start` says how much of them is this build's.
                 block.start.clear();
-                block.j.clear();
-                block.g.clear();
-                block.w.clear();
-                block.f.clear();
                 block.start.push(0);
+                let mut start = 0;
                 let mut wall_hits = 0u64;
                 let out = density.iter_mut().zip(alpha.iter_mut());
                 for (k, ((rho, a), ws)) in out.zip(sums.iter_mut()).enumerate() {
                     let i = block.first + k;
                     let xi = Vec2::new(fl.x[i], fl.y[i]);
                     let ranges = grid.neighbour_ranges(xi);
+                    let candidates: usize = ranges.iter().map(|r| r.len()).sum();
+                    block.reserve(start + candidates + LANES);
                     let st = &mut block.scratch;
-                    st.reserve(ranges.iter().map(|r| r.len()).sum());
+                    st.reserve(candidates);
+                    // Local slices: written through the vectors, every store
+                    // reloaded their pointers and lengths.
+                    let end = start + candidates + LANES;
+                    let (oj, ow, of, og) = (
+                        &mut block.j[start..end],
+                        &mut block.w[start..end],
+                        &mut block.f[start..end],
+                        &mut block.g[2 * start..2 * end],
+                    );
                     // Stage 1: the candidates closer than h (i itself left out),
-                    // compacted: their indices into the list, their offsets and
-                    // masses into the scratch.
-                    let start = block.j.len();
+                    // compacted into the list's indices.
                     let mut at = 0;
                     for r in ranges {
                         for_each_chunk(r, |base, valid| {
@@ -204,65 +235,66 @@ impl PairLists {
                             let skip = Pack::splat(lane_in_chunk(i, base));
                             let near =
                                 valid & (dx * dx + dy * dy).simd_lt(h2) & lanes_index.simd_ne(skip);
-                            let mut bits = near.to_bitmask();
-                            if bits == 0 {
-                                return;
+                            let bits = near.to_bitmask() as usize;
+                            // Every lane written, the end advanced by its bit:
+                            // no branch on the (random) pattern of neighbours.
+                            let out = &mut oj[at..at + LANES];
+                            let mut n = 0;
+                            for l in 0..LANES {
+                                out[n & (LANES - 1)] = (base + l) as u32;
+                                n += (bits >> l) & 1;
                             }
-                            let (dx, dy) = (dx.to_array(), dy.to_array());
-                            while bits != 0 {
-                                let l = bits.trailing_zeros() as usize;
-                                bits &= bits - 1;
-                                block.j.push((base + l) as u32);
-                                st.dx[at] = dx[l];
-                                st.dy[at] = dy[l];
-                                st.m[at] = fl.m[base + l];
-                                at += 1;
-                            }
+                            at += n;
                         });
                     }
-                    // The last pack's padding lanes: no mass, so no value.
+                    // The offsets and masses of the neighbours, gathered into
+                    // the scratch; the last pack's padding lanes get no mass,
+                    // so no value.
                     let padded = at.next_multiple_of(LANES);
-                    for t in at..padded {
-                        st.dx[t] = 0.0;
-                        st.dy[t] = 0.0;
-                        st.m[t] = 0.0;
+                    let (gdx, gdy, gm) = (
+                        &mut st.dx[..padded],
+                        &mut st.dy[..padded],
+                        &mut st.m[..padded],
+                    );
+                    let gathered = gdx.iter_mut().zip(gdy.iter_mut()).zip(gm.iter_mut());
+                    for (((dx, dy), m), &j) in gathered.zip(&oj[..at]) {
+                        let j = j as usize;
+                        (*dx, *dy, *m) = (xi.x - fl.x[j], xi.y - fl.y[j], fl.m[j]);
                     }
+                    gdx[at..].fill(0.0);
+                    gdy[at..].fill(0.0);
+                    gm[at..].fill(0.0);
                     // Stage 2: the kernel on the compacted lanes, eight at a
                     // time, its values stored into the lists as vectors (the
-                    // padding cut off after; appending each pack's real lanes
-                    // instead made the build 10% slower). It ran on every
-                    // candidate lane of the cell rows (a third of them
+                    // padding lanes past the particle's pairs are overwritten
+                    // by the next particle's; appending each pack's real
+                    // lanes instead made the build 10% slower). It ran on
+                    // every candidate lane of the cell rows (a third of them
                     // neighbours), its values stored lane by lane: 2.5% more
                     // instructions per DFSPH step (8 417 against 8 210 per
                     // particle-step, docs/sph-perf-notes.md).
-                    block.w.resize(start + padded, 0.0);
-                    block.f.resize(start + padded, 0.0);
-                    block.g.resize(2 * (start + padded), 0.0);
                     let (mut sx, mut sy, mut sq, mut sw) =
                         (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
                     for base in (0..at).step_by(LANES) {
                         let (w, gx, gy, f) =
-                            values(lane(&st.dx, base), lane(&st.dy, base), lane(&st.m, base));
+                            values(lane(gdx, base), lane(gdy, base), lane(gm, base));
                         // Padding lanes are zero: they add nothing.
                         sw += w;
                         sx += gx;
                         sy += gy;
                         sq += gx * gx + gy * gy;
-                        let to = start + base;
-                        block.w[to..to + LANES].copy_from_slice(&w.to_array());
-                        block.f[to..to + LANES].copy_from_slice(&f.to_array());
+                        ow[base..base + LANES].copy_from_slice(&w.to_array());
+                        of[base..base + LANES].copy_from_slice(&f.to_array());
                         let (gx, gy) = (gx.to_array(), gy.to_array());
-                        let g2 = &mut block.g[2 * to..2 * (to + LANES)];
+                        let g2 = &mut og[2 * base..2 * (base + LANES)];
                         for l in 0..LANES {
                             g2[2 * l] = gx[l];
                             g2[2 * l + 1] = gy[l];
                         }
                     }
-                    block.w.truncate(start + at);
-                    block.f.truncate(start + at);
-                    block.g.truncate(2 * (start + at));
+                    start += at;
                     let (sx, sy, sq, sw) = (total(sx), total(sy), total(sq), total(sw));
-                    block.start.push((start + at) as u32);
+                    block.start.push(start as u32);
                     let (mut bx, mut by, mut bw, mut bf) =
                         (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
                     // `if let`, not `flatten`: the flattened iterator moved the
@@ -300,7 +332,7 @@ impl PairLists {
                 }
                 block.wall_pairs = wall_hits;
             });
-        self.fluid_pairs = self.blocks.iter().map(|b| b.j.len() as u64).sum();
+        self.fluid_pairs = self.blocks.iter().map(Block::pairs_total).sum();
         self.wall_pairs = self.blocks.iter().map(|b| b.wall_pairs).sum();
     }
 

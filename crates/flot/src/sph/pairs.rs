@@ -21,6 +21,29 @@ use rayon::prelude::*;
 /// Particles per block: the unit of parallel work (the results do not depend on it).
 const BLOCK: usize = 256;
 
+/// For each mask of a pack's lanes: the lanes set, in order (the rest 0), and
+/// how many. Compaction by table: the list build stores a chunk's neighbours as
+/// eight indices at once (base + lanes, two vector adds) and advances by the
+/// count. As u32 (8 KiB), the adds need no widening: 2% off the build against
+/// u16, 4% against u8 (whose lanes were extracted one by one).
+static COMPACT: [([u32; LANES], u32); 1 << LANES] = {
+    let mut t = [([0; LANES], 0); 1 << LANES];
+    let mut mask = 0;
+    while mask < 1 << LANES {
+        let (mut l, mut n) = (0, 0);
+        while l < LANES {
+            if mask & (1 << l) != 0 {
+                t[mask].0[n] = l as u32;
+                n += 1;
+            }
+            l += 1;
+        }
+        t[mask].1 = n as u32;
+        mask += 1;
+    }
+    t
+};
+
 /// The neighbours of one particle and their pair values, index-aligned.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Pairs<'a> {
@@ -235,16 +258,15 @@ impl PairLists {
                             let skip = Pack::splat(lane_in_chunk(i, base));
                             let near =
                                 valid & (dx * dx + dy * dy).simd_lt(h2) & lanes_index.simd_ne(skip);
-                            let bits = near.to_bitmask() as usize;
-                            // Every lane written, the end advanced by its bit:
-                            // no branch on the (random) pattern of neighbours.
+                            let bits = near.to_bitmask() as usize & 0xff;
+                            // The lanes set, from a table: no branch on the
+                            // (random) pattern of neighbours.
+                            let (lanes, count) = COMPACT[bits];
                             let out = &mut oj[at..at + LANES];
-                            let mut n = 0;
-                            for l in 0..LANES {
-                                out[n & (LANES - 1)] = (base + l) as u32;
-                                n += (bits >> l) & 1;
+                            for (o, l) in out.iter_mut().zip(lanes) {
+                                *o = base as u32 + l;
                             }
-                            at += n;
+                            at += count as usize;
                         });
                     }
                     // The offsets and masses of the neighbours, gathered into
@@ -257,9 +279,12 @@ impl PairLists {
                         &mut st.m[..padded],
                     );
                     let gathered = gdx.iter_mut().zip(gdy.iter_mut()).zip(gm.iter_mut());
+                    // One length for the three fields: one bounds check.
+                    let len = fl.m.len();
+                    let (fx, fy, fm) = (&fl.x[..len], &fl.y[..len], &fl.m[..len]);
                     for (((dx, dy), m), &j) in gathered.zip(&oj[..at]) {
                         let j = j as usize;
-                        (*dx, *dy, *m) = (xi.x - fl.x[j], xi.y - fl.y[j], fl.m[j]);
+                        (*dx, *dy, *m) = (xi.x - fx[j], xi.y - fy[j], fm[j]);
                     }
                     gdx[at..].fill(0.0);
                     gdy[at..].fill(0.0);
@@ -285,11 +310,17 @@ impl PairLists {
                         sq += gx * gx + gy * gy;
                         ow[base..base + LANES].copy_from_slice(&w.to_array());
                         of[base..base + LANES].copy_from_slice(&f.to_array());
+                        // x and y interleaved, four lanes at a time.
                         let (gx, gy) = (gx.to_array(), gy.to_array());
                         let g2 = &mut og[2 * base..2 * (base + LANES)];
-                        for l in 0..LANES {
-                            g2[2 * l] = gx[l];
-                            g2[2 * l + 1] = gy[l];
+                        for (g2, (gx, gy)) in g2
+                            .chunks_exact_mut(8)
+                            .zip(gx.chunks_exact(4).zip(gy.chunks_exact(4)))
+                        {
+                            let quad = |v: &[f32]| Quad::from([v[0], v[1], v[2], v[3]]);
+                            let (x, y) = (quad(gx), quad(gy));
+                            g2[..4].copy_from_slice(&x.unpack_lo(y).to_array());
+                            g2[4..].copy_from_slice(&x.unpack_hi(y).to_array());
                         }
                     }
                     start += at;

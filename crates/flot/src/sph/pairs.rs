@@ -272,11 +272,10 @@ impl PairLists {
                     // The offsets and masses of the neighbours, gathered into
                     // the scratch; the last pack's padding lanes get no mass,
                     // so no value.
-                    let padded = at.next_multiple_of(LANES);
                     let (gdx, gdy, gm) = (
-                        &mut st.dx[..padded],
-                        &mut st.dy[..padded],
-                        &mut st.m[..padded],
+                        &mut st.dx[..at + LANES],
+                        &mut st.dy[..at + LANES],
+                        &mut st.m[..at + LANES],
                     );
                     let gathered = gdx.iter_mut().zip(gdy.iter_mut()).zip(gm.iter_mut());
                     // One length for the three fields: one bounds check.
@@ -286,9 +285,11 @@ impl PairLists {
                         let j = j as usize;
                         (*dx, *dy, *m) = (xi.x - fx[j], xi.y - fy[j], fm[j]);
                     }
-                    gdx[at..].fill(0.0);
-                    gdy[at..].fill(0.0);
-                    gm[at..].fill(0.0);
+                    // A whole pack of zeros: two vector stores, where a fill
+                    // of the padding alone called memset.
+                    for g in [&mut *gdx, &mut *gdy, &mut *gm] {
+                        g[at..].copy_from_slice(&[0.0; LANES]);
+                    }
                     // Stage 2: the kernel on the compacted lanes, eight at a
                     // time, its values stored into the lists as vectors (the
                     // padding lanes past the particle's pairs are overwritten

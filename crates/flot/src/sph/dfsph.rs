@@ -201,6 +201,13 @@ impl SphSolver {
     /// of fluid on the back wall: the dam break's residual column height
     /// 31–58% above Martin & Moyce's (`flot validate --only dam-break-dfsph`),
     /// 2–3% with the approach only.
+    ///
+    /// The same pass applies the constant-density solve's warm start (see
+    /// [`SphSolver::solve`]): κᵢ/ρᵢ = ½ of the last step's, for every particle,
+    /// vᵢ −= Δt (κᵢ/ρᵢ Σⱼ mⱼ∇Wᵢⱼ + Σⱼ mⱼ(κⱼ/ρⱼ)∇Wᵢⱼ), walls included in the
+    /// first sum. It depends on the lists and κ only, not on v, so it adds to
+    /// the viscous update exactly as a sweep of its own after it did (which
+    /// was 0.2 ms of a 2.9 ms step on two threads).
     fn non_pressure(&mut self, dt: f32) {
         let (nu, eps) = (self.params.viscosity, self.params.artificial_viscosity);
         let inv_rho0 = 1.0 / self.params.rest_density;
@@ -208,17 +215,29 @@ impl SphSolver {
         let s = &mut *self;
         let out = &mut s.scratch_vv;
         out.resize(n, (Vec2::ZERO, Vec2::ZERO));
+        // Halving is exact: ½(Σ w) is the sum of the halves, bit for bit.
+        let warm = (s.warm.density.len() == n).then_some(&s.warm.density);
         s.counters.time(1, || {
             let (v, inv_rho) = (&s.v, &s.lanes.inv_rho);
             s.lists.map(out, |i, p, ws| {
                 let (vi, iri) = (v[i], inv_rho[i]);
-                let (visc, smooth) = viscous_sums(&p, vi, iri, v, inv_rho);
+                let (visc, smooth, scaled) = match warm {
+                    Some(w) => viscous_sums::<true>(&p, vi, iri, v, inv_rho, w),
+                    None => viscous_sums::<false>(&p, vi, iri, v, inv_rho, &[]),
+                };
                 let (visc, smooth) = (visc + ws.f * (iri + inv_rho0) * vi, -smooth);
                 let wall = (0.5 * eps * ws.w * (iri + inv_rho0)).min(1.0);
                 let into = ws.wall_grad.normalize_or_zero();
                 let approach = into * vi.dot(into).max(0.0);
                 let a = nu * visc;
-                (vi + a * dt + 0.5 * eps * smooth - wall * approach, a)
+                let v = vi + a * dt + 0.5 * eps * smooth - wall * approach;
+                match warm {
+                    Some(w) => {
+                        let push = (ws.grad_total * w[i] + scaled) * 0.5;
+                        (v - push * dt, a)
+                    }
+                    None => (v, a),
+                }
             });
             s.v.par_iter_mut()
                 .zip(s.accel.par_iter_mut())
@@ -237,8 +256,9 @@ impl SphSolver {
     /// Warm start (Bender & Koschier 2017 warm-start both solves with the last
     /// step's κ): particles first get half the previous step's κ (as
     /// SPlisHSPlasH's DFSPH does; see [`WarmStart`] for its Δt scaling), all of
-    /// them in the density solve, those its first error sweep finds diverging in
-    /// the divergence solve; then the iterations correct the rest.
+    /// them in the density solve (applied already, with the viscosity:
+    /// [`SphSolver::non_pressure`]), those its first error sweep finds diverging
+    /// in the divergence solve; then the iterations correct the rest.
     /// A shortened step (`keep_warm` false) uses the guess but keeps it for the next.
     fn solve(
         &mut self,
@@ -326,12 +346,24 @@ impl SphSolver {
                     return (0, None);
                 }
             }
-            if has_warm {
-                // The density solve, every particle (a sweep to pick the
+            if has_warm && matches!(target, Target::Density(_)) {
+                // The density solve's, every particle (a sweep to pick the
                 // compressed ones first cost more than it saved: dam break,
-                // 10k, 3.7 -> 3.4 ms per step in the solve); the divergence
-                // solve, those its sweep found diverging.
-                let all = matches!(target, Target::Density(_));
+                // 10k, 3.7 -> 3.4 ms per step in the solve), was applied
+                // with the viscosity (`non_pressure`): p = κρ² and the κ/ρ
+                // applied, from it.
+                s.pressure
+                    .par_iter_mut()
+                    .zip(applied.par_iter_mut())
+                    .zip(warm.par_iter().zip(density.par_iter()))
+                    .with_min_len(MIN_CHUNK)
+                    .for_each(|((p, a), (&w, &rho))| {
+                        let k = 0.5 * w;
+                        *p += k * rho * rho;
+                        *a += k;
+                    });
+            } else if has_warm {
+                // The divergence solve's, those its sweep found diverging.
                 // p += κρ² (κ/ρ given) and the κ/ρ applied, along.
                 kappa
                     .par_iter_mut()
@@ -340,11 +372,7 @@ impl SphSolver {
                     .zip(density.par_iter())
                     .with_min_len(MIN_CHUNK)
                     .for_each(|(((k, &w), (p, a)), &rho)| {
-                        *k = if all || *k > 0.0 {
-                            0.5 * w / scale
-                        } else {
-                            0.0
-                        };
+                        *k = if *k > 0.0 { 0.5 * w / scale } else { 0.0 };
                         *p += *k * rho * rho;
                         *a += *k;
                     });

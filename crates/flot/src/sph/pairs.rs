@@ -527,24 +527,34 @@ pub(super) fn gather_scale(p: &Pairs<'_>, s: &[f32]) -> Vec2 {
 /// the DFSPH step's non-pressure pass, four pairs per step as in
 /// [`gather_quads`] (two pairs' x and y per [`Quad`], each pair's f, w and
 /// 1/ρⱼ duplicated across its two lanes), partial sums added in a fixed order.
+/// With `WARM`, also [`gather_scale`]`(p, s)` in the same loop over the pairs,
+/// bit for bit (the same partial sums in the same order); without, `s` is not
+/// read and the third sum is zero.
 #[inline(always)]
-pub(super) fn viscous_sums(
+pub(super) fn viscous_sums<const WARM: bool>(
     p: &Pairs<'_>,
     vi: Vec2,
     iri: f32,
     v: &[Vec2],
     inv_rho: &[f32],
-) -> (Vec2, Vec2) {
-    let (j4, f4, w4) = (
+    s: &[f32],
+) -> (Vec2, Vec2, Vec2) {
+    let (j4, f4, w4, g8) = (
         p.j.chunks_exact(4),
         p.f.chunks_exact(4),
         p.w.chunks_exact(4),
+        p.g.chunks_exact(8),
     );
-    let (jr, fr, wr) = (j4.remainder(), f4.remainder(), w4.remainder());
+    let (jr, fr, wr, gr) = (
+        j4.remainder(),
+        f4.remainder(),
+        w4.remainder(),
+        g8.remainder(),
+    );
     let vi2 = Quad::from([vi.x, vi.y, vi.x, vi.y]);
     let iri4 = Quad::splat(iri);
-    let [mut visc, mut smooth] = [Quad::ZERO; 2];
-    for ((j, f), w) in j4.zip(f4).zip(w4) {
+    let [mut visc, mut smooth, mut lo_s, mut hi_s] = [Quad::ZERO; 4];
+    for (((j, f), w), g) in j4.zip(f4).zip(w4).zip(g8) {
         let [a, b, c, d] = [0, 1, 2, 3].map(|l| j[l] as usize);
         let ir = iri4 + Quad::from([inv_rho[a], inv_rho[b], inv_rho[c], inv_rho[d]]);
         let (f, w) = (
@@ -556,18 +566,31 @@ pub(super) fn viscous_sums(
         let hi = vi2 - Quad::from([v[c].x, v[c].y, v[d].x, v[d].y]);
         visc += lo * cf.unpack_lo(cf) + hi * cf.unpack_hi(cf);
         smooth += lo * cw.unpack_lo(cw) + hi * cw.unpack_hi(cw);
+        if WARM {
+            lo_s += Quad::from([g[0], g[1], g[2], g[3]]) * Quad::from([s[a], s[a], s[b], s[b]]);
+            hi_s += Quad::from([g[4], g[5], g[6], g[7]]) * Quad::from([s[c], s[c], s[d], s[d]]);
+        }
     }
-    let (mut rv, mut rs) = (Vec2::ZERO, Vec2::ZERO);
-    for ((&j, &f), &w) in jr.iter().zip(fr).zip(wr) {
+    let (mut rv, mut rs, mut rest) = (Vec2::ZERO, Vec2::ZERO, [0.0f32; 2]);
+    for (((&j, &f), &w), g) in jr.iter().zip(fr).zip(wr).zip(gr.chunks_exact(2)) {
         let (dv, irs) = (vi - v[j as usize], iri + inv_rho[j as usize]);
         rv += dv * (f * irs);
         rs += dv * (w * irs);
+        if WARM {
+            rest[0] += g[0] * s[j as usize];
+            rest[1] += g[1] * s[j as usize];
+        }
     }
     let pair = |q: Quad| {
         let a = q.to_array();
         Vec2::new(a[0] + a[2], a[1] + a[3])
     };
-    (pair(visc) + rv, pair(smooth) + rs)
+    let (l, h) = (lo_s.to_array(), hi_s.to_array());
+    let scaled = Vec2::new(
+        (l[0] + l[2]) + (h[0] + h[2]) + rest[0],
+        (l[1] + l[3]) + (h[1] + h[3]) + rest[1],
+    );
+    (pair(visc) + rv, pair(smooth) + rs, scaled)
 }
 
 /// The lane (as f32) of particle `i` in the chunk of eight starting at `base`,
@@ -636,7 +659,8 @@ mod tests {
             assert!((v.y as f64 - sy).abs() < tol, "scale y, {len} pairs");
             // The viscous sums, with s as 1/ρ and a[0] as particle i's velocity.
             let (vi, iri) = (a[0], s[0]);
-            let (visc, smooth) = viscous_sums(&p, vi, iri, &a, &s);
+            let (visc, smooth, scaled) = viscous_sums::<true>(&p, vi, iri, &a, &s, &s);
+            assert_eq!(scaled, gather_scale(&p, &s), "the fused sum, {len} pairs");
             let (mut want_v, mut want_s) = ([0.0f64; 2], [0.0f64; 2]);
             for k in 0..len {
                 let jk = j[k] as usize;

@@ -153,7 +153,13 @@ impl SphSolver {
         with_kernel!(self.params.kernel, h, |k| self.neighbourhood(&k));
         // The divergence solve's residual is corrected by the next density solve.
         self.stats.divergence_iterations = self.solve(dt, Target::Divergence, keep_warm, 7).0;
-        self.max_speed = self.v.iter().map(|v| v.length()).fold(0.0, f32::max);
+        self.max_speed = self
+            .v
+            .par_iter()
+            .with_min_len(MIN_CHUNK)
+            .map(|v| v.length_squared())
+            .reduce(|| 0.0, f32::max)
+            .sqrt();
         self.time += advance;
         self.step += 1;
         Ok(())
@@ -388,7 +394,7 @@ impl SphSolver {
             }
             let mass = &s.mass;
             // One mass for all (blocks of one spacing): no ratio per pair.
-            let uniform = mass.iter().all(|&m| m == mass[0]);
+            let uniform = s.lists.uniform_mass;
             let mut iter = 0;
             loop {
                 // Particle i's κᵢ/ρᵢ = gainᵢ·eᵢ pushes it by −Δt(κᵢ/ρᵢ)Σⱼ mⱼ∇Wᵢⱼ
@@ -432,7 +438,12 @@ impl SphSolver {
         });
         if keep_warm {
             warm.clear();
-            warm.extend(applied.iter().map(|&a| a * scale));
+            warm.par_extend(
+                applied
+                    .par_iter()
+                    .with_min_len(MIN_CHUNK)
+                    .map(|&a| a * scale),
+            );
         }
         iterations
     }

@@ -64,6 +64,8 @@ struct Block {
     first: usize,
     /// Fluid–wall pairs of the block's particles.
     wall_pairs: u64,
+    /// Whether the block's particles all have the first particle's mass.
+    uniform_mass: bool,
     /// `start[k]..start[k + 1]` index the pairs of particle `first + k`.
     start: Vec<u32>,
     j: Vec<u32>,
@@ -159,6 +161,9 @@ pub(super) struct PairLists {
     pub fluid_pairs: u64,
     /// Fluid–wall pairs.
     pub wall_pairs: u64,
+    /// Whether every particle has the same mass (blocks of one spacing), found
+    /// at the build: the sweeps then need no mass ratio per pair.
+    pub uniform_mass: bool,
     /// Per-block partial sums and maxima of a sweep (reused: no allocation per sweep).
     partial: Vec<(f64, f64)>,
 }
@@ -230,9 +235,11 @@ impl PairLists {
                 block.start.push(0);
                 let mut start = 0;
                 let mut wall_hits = 0u64;
+                let mut uniform = true;
                 let out = density.iter_mut().zip(alpha.iter_mut());
                 for (k, ((rho, a), ws)) in out.zip(sums.iter_mut()).enumerate() {
                     let i = block.first + k;
+                    uniform &= fl.m[i] == fl.m[0];
                     let xi = Vec2::new(fl.x[i], fl.y[i]);
                     let ranges = grid.neighbour_ranges(xi);
                     let candidates: usize = ranges.iter().map(|r| r.len()).sum();
@@ -363,9 +370,11 @@ impl PairLists {
                     *rho = density;
                 }
                 block.wall_pairs = wall_hits;
+                block.uniform_mass = uniform;
             });
         self.fluid_pairs = self.blocks.iter().map(Block::pairs_total).sum();
         self.wall_pairs = self.blocks.iter().map(|b| b.wall_pairs).sum();
+        self.uniform_mass = self.blocks.iter().all(|b| b.uniform_mass);
     }
 
     /// `out[i] = f(i, pairs of i, sums of i)` for every particle, in parallel.

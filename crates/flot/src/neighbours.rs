@@ -205,14 +205,16 @@ impl CellGrid {
         let cx1 = (cx + r).min(self.nx - 1);
         let y0 = cy.saturating_sub(r);
         let y1 = (cy + r).min(self.ny - 1);
-        std::array::from_fn(|k| {
+        // Filled in place: through `std::array::from_fn` the ranges were built
+        // out of line (1.8% of a DFSPH step on one thread, in its list build).
+        let mut out: [Range<usize>; 2 * MAX_REACH + 1] = Default::default();
+        for (k, o) in out.iter_mut().enumerate() {
             let y = y0 + k;
             if y <= y1 {
-                self.row_range(y, cx0, cx1)
-            } else {
-                0..0
+                *o = self.row_range(y, cx0, cx1);
             }
-        })
+        }
+        out
     }
 
     /// The index ranges of the *forward half* of the neighbourhood of sorted

@@ -5,10 +5,13 @@
 //! no kernel evaluation, no wall-particle loop (the static walls reduce to three
 //! sums per particle).
 //!
-//! The lists are *full* (both i→j and j→i are stored): a sweep only gathers,
-//! each particle writes its own result, so sweeps run in parallel over blocks
-//! of particles with no write conflicts, and every sum is taken in list order,
-//! whatever the thread count (deterministic).
+//! The lists are *full* (both i→j and j→i are stored). A gathering pass
+//! ([`PairLists::map`]: the viscosity, the warm starts, the divergence check)
+//! has each particle write its own result, so it runs in parallel over blocks
+//! of particles with no write conflicts; the Gauss–Seidel sweeps
+//! ([`PairLists::sweep_in_place`]) also push into the neighbours, band by band
+//! of cell rows. Every sum is taken in list order and every visit in an order
+//! fixed by the bands, whatever the thread count (deterministic).
 
 use super::Boundary;
 use crate::kernels::Kernel;
@@ -76,9 +79,9 @@ struct Block {
     scratch: Scratch,
 }
 
-/// A block's build scratch for one particle ([`PairLists::build`]): its
-/// candidates closer than h compacted with their offsets and masses, the
-/// kernel's input, padded to a pack. Kept with the block, so the build
+/// A block's build scratch for one particle ([`PairLists::build`]): the
+/// offsets and masses of its neighbours (gathered by their compacted
+/// indices), the kernel's input, padded with a pack of zeros. Kept with the block, so the build
 /// allocates nothing once it has grown to the largest neighbourhood.
 #[derive(Debug, Clone, Default)]
 struct Scratch {

@@ -55,6 +55,11 @@ pub(super) const PHASES: &[&str] = &[
     "divergence solve",
 ];
 
+/// The fraction of the previous step's κ that each solve starts from (as
+/// SPlisHSPlasH's DFSPH does). A power of two, so that halving the gathered sum
+/// equals gathering the halves, bit for bit (see `non_pressure`).
+const WARM_FRACTION: f32 = 0.5;
+
 /// What the last DFSPH step's solves did.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct SolveStats {
@@ -221,7 +226,8 @@ impl SphSolver {
         let s = &mut *self;
         let out = &mut s.scratch_vv;
         out.resize(n, (Vec2::ZERO, Vec2::ZERO));
-        // Halving is exact: ½(Σ w) is the sum of the halves, bit for bit.
+        // Scaling by a power of two is exact: WARM_FRACTION·Σ w is the sum of
+        // the scaled terms, bit for bit.
         let warm = (s.warm.density.len() == n).then_some(&s.warm.density);
         s.counters.time(1, || {
             let (v, inv_rho) = (&s.v, &s.lanes.inv_rho);
@@ -239,7 +245,7 @@ impl SphSolver {
                 let v = vi + a * dt + 0.5 * eps * smooth - wall * approach;
                 match warm {
                     Some(w) => {
-                        let push = (ws.grad_total * w[i] + scaled) * 0.5;
+                        let push = (ws.grad_total * w[i] + scaled) * WARM_FRACTION;
                         (v - push * dt, a)
                     }
                     None => (v, a),
@@ -364,7 +370,7 @@ impl SphSolver {
                     .zip(warm.par_iter().zip(density.par_iter()))
                     .with_min_len(MIN_CHUNK)
                     .for_each(|((p, a), (&w, &rho))| {
-                        let k = 0.5 * w;
+                        let k = WARM_FRACTION * w;
                         *p += k * rho * rho;
                         *a += k;
                     });
@@ -378,7 +384,11 @@ impl SphSolver {
                     .zip(density.par_iter())
                     .with_min_len(MIN_CHUNK)
                     .for_each(|(((k, &w), (p, a)), &rho)| {
-                        *k = if *k > 0.0 { 0.5 * w / scale } else { 0.0 };
+                        *k = if *k > 0.0 {
+                            WARM_FRACTION * w / scale
+                        } else {
+                            0.0
+                        };
                         *p += *k * rho * rho;
                         *a += *k;
                     });

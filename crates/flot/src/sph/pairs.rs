@@ -527,6 +527,12 @@ pub(super) fn gather_dot(p: &Pairs<'_>, a: &[Vec2], off: usize) -> f32 {
 #[inline(always)]
 pub(super) fn gather_scale(p: &Pairs<'_>, s: &[f32]) -> Vec2 {
     let (lo, hi, rest) = gather_quads(p, |j| [s[j], s[j]]);
+    vector_total(lo, hi, rest)
+}
+
+/// The x and y totals of [`gather_quads`]' partial sums, in a fixed order.
+#[inline(always)]
+fn vector_total(lo: Quad, hi: Quad, rest: [f32; 2]) -> Vec2 {
     let (l, h) = (lo.to_array(), hi.to_array());
     Vec2::new(
         (l[0] + l[2]) + (h[0] + h[2]) + rest[0],
@@ -597,11 +603,7 @@ pub(super) fn viscous_sums<const WARM: bool>(
         let a = q.to_array();
         Vec2::new(a[0] + a[2], a[1] + a[3])
     };
-    let (l, h) = (lo_s.to_array(), hi_s.to_array());
-    let scaled = Vec2::new(
-        (l[0] + l[2]) + (h[0] + h[2]) + rest[0],
-        (l[1] + l[3]) + (h[1] + h[3]) + rest[1],
-    );
+    let scaled = vector_total(lo_s, hi_s, rest);
     (pair(visc) + rv, pair(smooth) + rs, scaled)
 }
 

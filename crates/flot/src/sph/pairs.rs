@@ -569,6 +569,11 @@ pub(super) fn viscous_sums<const WARM: bool>(
         w4.remainder(),
         g8.remainder(),
     );
+    // One length for the three fields: one bounds check per neighbour
+    // instead of three.
+    let n = v.len();
+    let inv_rho = &inv_rho[..n];
+    let s = if WARM { &s[..n] } else { s };
     let vi2 = Quad::from([vi.x, vi.y, vi.x, vi.y]);
     let iri4 = Quad::splat(iri);
     let [mut visc, mut smooth, mut lo_s, mut hi_s] = [Quad::ZERO; 4];

@@ -447,13 +447,21 @@ impl SphSolver {
             }
         });
         if keep_warm {
-            warm.clear();
-            warm.par_extend(
-                applied
-                    .par_iter()
-                    .with_min_len(MIN_CHUNK)
-                    .map(|&a| a * scale),
-            );
+            s.counters.time(phase, || {
+                warm.clear();
+                // A divergence solve that needed no iteration applied nothing
+                // (on the 10k dam break, every step): an empty warm start says
+                // so as well as zeros, and the sort has one array less to
+                // reorder.
+                if iterations.0 > 0 {
+                    warm.par_extend(
+                        applied
+                            .par_iter()
+                            .with_min_len(MIN_CHUNK)
+                            .map(|&a| a * scale),
+                    );
+                }
+            });
         }
         iterations
     }

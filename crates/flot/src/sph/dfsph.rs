@@ -309,19 +309,6 @@ impl SphSolver {
         applied.clear();
         applied.resize(n, 0.0);
         let iterations = s.counters.time(phase, || {
-            // κᵢ/ρᵢ = gainᵢ·eᵢ, the factor taken out of the iterations: a division
-            // per particle and iteration was 7% of the density solve. ω
-            // under-relaxes the update (see `SphParams::relaxation`).
-            let gain = &mut s.scratch_f;
-            gain.clear();
-            gain.par_extend(
-                s.alpha
-                    .par_iter()
-                    .zip(s.density.par_iter())
-                    .with_min_len(MIN_CHUNK)
-                    .map(|(&a, &rho)| relaxation * a / (dt * dt * rho)),
-            );
-            let gain = &*gain;
             let density = &s.density;
             let residual = Residual {
                 target,
@@ -358,6 +345,20 @@ impl SphSolver {
                     return (0, None);
                 }
             }
+            // κᵢ/ρᵢ = gainᵢ·eᵢ (after the check: a solve that needs no iteration
+            // needs no gain), the factor taken out of the iterations: a division
+            // per particle and iteration was 7% of the density solve. ω
+            // under-relaxes the update (see `SphParams::relaxation`).
+            let gain = &mut s.scratch_f;
+            gain.clear();
+            gain.par_extend(
+                s.alpha
+                    .par_iter()
+                    .zip(s.density.par_iter())
+                    .with_min_len(MIN_CHUNK)
+                    .map(|(&a, &rho)| relaxation * a / (dt * dt * rho)),
+            );
+            let gain = &*gain;
             if has_warm && matches!(target, Target::Density(_)) {
                 // The density solve's, every particle (a sweep to pick the
                 // compressed ones first cost more than it saved: dam break,

@@ -501,10 +501,18 @@ fn gather_quads(p: &Pairs<'_>, term: impl Fn(usize) -> [f32; 2]) -> (Quad, Quad,
     let (j4, g8) = (p.j.chunks_exact(4), p.g.chunks_exact(8));
     let (jr, gr) = (j4.remainder(), g8.remainder());
     let (mut lo, mut hi) = (Quad::ZERO, Quad::ZERO);
+    // Two pairs' terms as one vector through their 64-bit halves: built
+    // from four f32 lanes, LLVM sometimes inserted them one by one (2.6 times
+    // the instructions of these two lines, from an unrelated change elsewhere
+    // in the solve).
+    let quad = |x: [f32; 2], y: [f32; 2]| -> Quad {
+        let half = |h: [f32; 2]| wide::bytemuck::cast::<[f32; 2], u64>(h);
+        wide::bytemuck::cast([half(x), half(y)])
+    };
     for (j, g) in j4.zip(g8) {
         let [a, b, c, d] = [0, 1, 2, 3].map(|l| term(j[l] as usize));
-        lo += Quad::from([g[0], g[1], g[2], g[3]]) * Quad::from([a[0], a[1], b[0], b[1]]);
-        hi += Quad::from([g[4], g[5], g[6], g[7]]) * Quad::from([c[0], c[1], d[0], d[1]]);
+        lo += Quad::from([g[0], g[1], g[2], g[3]]) * quad(a, b);
+        hi += Quad::from([g[4], g[5], g[6], g[7]]) * quad(c, d);
     }
     let mut rest = [0.0f32; 2];
     for (&j, g) in jr.iter().zip(gr.chunks_exact(2)) {

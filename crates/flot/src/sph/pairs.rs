@@ -287,14 +287,7 @@ impl PairLists {
                         &mut st.dy[..at + LANES],
                         &mut st.m[..at + LANES],
                     );
-                    let gathered = gdx.iter_mut().zip(gdy.iter_mut()).zip(gm.iter_mut());
-                    // One length for the three fields: one bounds check.
-                    let len = fl.m.len();
-                    let (fx, fy, fm) = (&fl.x[..len], &fl.y[..len], &fl.m[..len]);
-                    for (((dx, dy), m), &j) in gathered.zip(&oj[..at]) {
-                        let j = j as usize;
-                        (*dx, *dy, *m) = (xi.x - fx[j], xi.y - fy[j], fm[j]);
-                    }
+                    gather_offsets(xi, fl, &oj[..at], [&mut *gdx, &mut *gdy, &mut *gm]);
                     // A whole pack of zeros: two vector stores, where a fill
                     // of the padding alone called memset.
                     for g in [&mut *gdx, &mut *gdy, &mut *gm] {
@@ -618,6 +611,24 @@ pub(super) fn viscous_sums<const WARM: bool>(
     };
     let scaled = vector_total(lo_s, hi_s, rest);
     (pair(visc) + rv, pair(smooth) + rs, scaled)
+}
+
+/// The offsets xᵢ − xⱼ (x and y) and masses of the neighbours `js` of a
+/// particle at `xi`, into the first `js.len()` values of `out`. A function of
+/// its own: inlined into the list build, the loop reloaded its pointers and
+/// xᵢ from the stack on every neighbour (11 instructions a pair).
+#[inline(never)]
+fn gather_offsets(xi: Vec2, fl: &Lanes, js: &[u32], out: [&mut [f32]; 3]) {
+    let [dx, dy, m] = out;
+    let n = js.len();
+    let (dx, dy, m) = (&mut dx[..n], &mut dy[..n], &mut m[..n]);
+    // One length for the three fields: one bounds check.
+    let len = fl.m.len();
+    let (fx, fy, fm) = (&fl.x[..len], &fl.y[..len], &fl.m[..len]);
+    for k in 0..n {
+        let j = js[k] as usize;
+        (dx[k], dy[k], m[k]) = (xi.x - fx[j], xi.y - fy[j], fm[j]);
+    }
 }
 
 /// The lane (as f32) of particle `i` in the chunk of eight starting at `base`,

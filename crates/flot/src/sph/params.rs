@@ -176,11 +176,13 @@ pub struct SphParams {
     /// ran 23% ahead of Martin & Moyce instead of 20%); most later steps take 2–14.
     pub max_iterations: u32,
     /// DFSPH: relaxation ω of both solves' Gauss–Seidel updates,
-    /// κ = ω·e·α/Δt², 0.1 ..= 1. Default 0.8: at 0.9 and 1 each particle's
-    /// correction overshoots, and the hydrostatic tank stepped to frames of
-    /// 0.01 s kept moving (0.13 and 0.16 m/s over 3–6 s, against 0.026 at 0.8
-    /// and 0.033 at 0.6); lower takes more iterations (dam break, 10k: 3.5 a
-    /// step at 0.8, 3.9 at 0.7).
+    /// κ = ω·e·α/Δt², 0.1 ..= 1. Default 0.8: at 0.9 and 1 the hydrostatic
+    /// tank stepped to frames of 0.01 s moved in bursts over 3–6 s in every
+    /// run tried (0.09–0.17 m/s, against a settled 0.027); lower takes more
+    /// iterations (dam break, 10k: 3.5 a step at 0.8, 3.9 at 0.7). At 0.75–0.8
+    /// whether a burst comes within 3–6 s depends on rounding: ω ± 1e-5 gave
+    /// 0.03 or 0.17–0.27 m/s at 0.8, 0.11 at 0.75, 0.03 at 0.78 and 0.7
+    /// (docs/sph-perf-notes.md, 2026-12-23 night).
     pub relaxation: f32,
     /// DFSPH: largest part of a particle's density error left by earlier
     /// steps (ρ − ρ₀, a fraction of ρ₀) that one step's density solve

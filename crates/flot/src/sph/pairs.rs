@@ -67,8 +67,6 @@ struct Block {
     first: usize,
     /// Fluid–wall pairs of the block's particles.
     wall_pairs: u64,
-    /// Whether the block's particles all have the first particle's mass.
-    uniform_mass: bool,
     /// `start[k]..start[k + 1]` index the pairs of particle `first + k`.
     start: Vec<u32>,
     j: Vec<u32>,
@@ -201,6 +199,12 @@ impl PairLists {
         let eta2 = Pack::splat(0.0025 * k.support() * k.support());
         let w0 = k.w(0.0);
         let lanes_index = Pack::from(std::array::from_fn::<f32, { LANES }, _>(|l| l as f32));
+        // One mass for all (blocks of one spacing): the build gathers none.
+        let first_mass = fl.m.first().copied().unwrap_or(0.0);
+        let uniform = fl.m[..n]
+            .par_iter()
+            .with_min_len(4096)
+            .all(|&m| m == first_mass);
         // W, mⱼ∇W (x, y) and the viscous factor of neighbours at offsets
         // (dx, dy) with masses m (zero in lanes that are not neighbours).
         let values = |dx: Pack, dy: Pack, m: Pack| {
@@ -238,11 +242,9 @@ impl PairLists {
                 block.start.push(0);
                 let mut start = 0;
                 let mut wall_hits = 0u64;
-                let mut uniform = true;
                 let out = density.iter_mut().zip(alpha.iter_mut());
                 for (k, ((rho, a), ws)) in out.zip(sums.iter_mut()).enumerate() {
                     let i = block.first + k;
-                    uniform &= fl.m[i] == fl.m[0];
                     let xi = Vec2::new(fl.x[i], fl.y[i]);
                     let ranges = grid.neighbour_ranges(xi);
                     let candidates: usize = ranges.iter().map(|r| r.len()).sum();
@@ -280,14 +282,19 @@ impl PairLists {
                         });
                     }
                     // The offsets and masses of the neighbours, gathered into
-                    // the scratch; the last pack's padding lanes get no mass,
-                    // so no value.
+                    // the scratch (the masses only when they differ); the
+                    // last pack's padding lanes get no mass, so no value.
                     let (gdx, gdy, gm) = (
                         &mut st.dx[..at + LANES],
                         &mut st.dy[..at + LANES],
                         &mut st.m[..at + LANES],
                     );
-                    gather_offsets(xi, fl, &oj[..at], [&mut *gdx, &mut *gdy, &mut *gm]);
+                    let masses = (!uniform).then_some(&mut *gm);
+                    gather_offsets(xi, fl, &oj[..at], [&mut *gdx, &mut *gdy], masses);
+                    if uniform {
+                        // A fill, in vector stores: no loads by index.
+                        gm[..at].fill(first_mass);
+                    }
                     // A whole pack of zeros: two vector stores, where a fill
                     // of the padding alone called memset.
                     for g in [&mut *gdx, &mut *gdy, &mut *gm] {
@@ -366,11 +373,10 @@ impl PairLists {
                     *rho = density;
                 }
                 block.wall_pairs = wall_hits;
-                block.uniform_mass = uniform;
             });
         self.fluid_pairs = self.blocks.iter().map(Block::pairs_total).sum();
         self.wall_pairs = self.blocks.iter().map(|b| b.wall_pairs).sum();
-        self.uniform_mass = self.blocks.iter().all(|b| b.uniform_mass);
+        self.uniform_mass = uniform;
     }
 
     /// `out[i] = f(i, pairs of i, sums of i)` for every particle, in parallel.
@@ -613,21 +619,33 @@ pub(super) fn viscous_sums<const WARM: bool>(
     (pair(visc) + rv, pair(smooth) + rs, scaled)
 }
 
-/// The offsets xᵢ − xⱼ (x and y) and masses of the neighbours `js` of a
-/// particle at `xi`, into the first `js.len()` values of `out`. A function of
-/// its own: inlined into the list build, the loop reloaded its pointers and
-/// xᵢ from the stack on every neighbour (11 instructions a pair).
+/// The offsets xᵢ − xⱼ (x and y) of the neighbours `js` of a particle at
+/// `xi`, and their masses when asked, into the first `js.len()` values of
+/// `out` and `masses`. A function of its own: inlined into the list build, the
+/// loop reloaded its pointers and xᵢ from the stack on every neighbour (11
+/// instructions a pair).
 #[inline(never)]
-fn gather_offsets(xi: Vec2, fl: &Lanes, js: &[u32], out: [&mut [f32]; 3]) {
-    let [dx, dy, m] = out;
+fn gather_offsets(
+    xi: Vec2,
+    fl: &Lanes,
+    js: &[u32],
+    out: [&mut [f32]; 2],
+    masses: Option<&mut [f32]>,
+) {
+    let [dx, dy] = out;
     let n = js.len();
-    let (dx, dy, m) = (&mut dx[..n], &mut dy[..n], &mut m[..n]);
-    // One length for the three fields: one bounds check.
+    let (dx, dy) = (&mut dx[..n], &mut dy[..n]);
+    // One length for the fields: one bounds check.
     let len = fl.m.len();
     let (fx, fy, fm) = (&fl.x[..len], &fl.y[..len], &fl.m[..len]);
     for k in 0..n {
         let j = js[k] as usize;
-        (dx[k], dy[k], m[k]) = (xi.x - fx[j], xi.y - fy[j], fm[j]);
+        (dx[k], dy[k]) = (xi.x - fx[j], xi.y - fy[j]);
+    }
+    if let Some(m) = masses {
+        for (m, &j) in m[..n].iter_mut().zip(js) {
+            *m = fm[j as usize];
+        }
     }
 }
 

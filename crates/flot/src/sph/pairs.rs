@@ -78,9 +78,10 @@ struct Block {
 }
 
 /// A block's build scratch for one particle ([`PairLists::build`]): the
-/// offsets and masses of its neighbours (gathered by their compacted
-/// indices), the kernel's input, padded with a pack of zeros. Kept with the block, so the build
-/// allocates nothing once it has grown to the largest neighbourhood.
+/// offsets and masses of its neighbours (gathered by their compacted indices;
+/// the masses filled when all particles have one), the kernel's input, padded
+/// with a pack of zeros. Kept with the block, so the build allocates nothing
+/// once it has grown to the largest neighbourhood.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     dx: Vec<f32>,

@@ -182,7 +182,9 @@ pub struct SphParams {
     /// iterations (dam break, 10k: 3.5 a step at 0.8, 3.9 at 0.7). At 0.75–0.8
     /// whether a burst comes within 3–6 s depends on rounding: ω ± 1e-5 gave
     /// 0.03 or 0.17–0.27 m/s at 0.8, 0.11 at 0.75, 0.03 at 0.78 and 0.7
-    /// (docs/sph-perf-notes.md, 2026-12-23 night).
+    /// (docs/sph-perf-notes.md, 2026-12-23 night). The bursts go with the
+    /// error the density solve leaves: `density_tolerance` 5e-4 removed them
+    /// at 0.8 and 0.9, for twice the dam break's iterations.
     pub relaxation: f32,
     /// DFSPH: largest part of a particle's density error left by earlier
     /// steps (ρ − ρ₀, a fraction of ρ₀) that one step's density solve

@@ -174,7 +174,6 @@ impl SphSolver {
     /// their kernel values, density and the factor α (Bender & Koschier 2017,
     /// eq. 11) in one pass ([`super::pairs::PairLists::build`]).
     pub(super) fn neighbourhood<K: Kernel>(&mut self, k: &K) {
-        self.x_pred.clone_from(&self.x);
         self.sort_by_cell(5);
         let n = self.x.len();
         let s = &mut *self;

@@ -157,6 +157,7 @@ pub struct SphSolver {
     // Scratch.
     /// x*, v, m, then p/ρ² and 1/ρ in SIMD-friendly arrays, for the neighbour loops.
     lanes: Lanes,
+    /// WCSPH: the predicted positions x*. DFSPH has none (unused, stale).
     x_pred: Vec<Vec2>,
     /// DFSPH: each particle's non-pressure acceleration (its step bound reads the largest).
     accel: Vec<Vec2>,
@@ -1169,11 +1170,16 @@ impl SphSolver {
     /// Step 3: counting sort by cell of x*, then every array is gathered in cell order.
     fn sort_by_cell(&mut self, phase: usize) {
         let s = &mut *self;
+        // DFSPH sorts at the positions themselves: it keeps no x*.
+        let dfsph = s.params.method == SphMethod::Dfsph;
         s.counters.time(phase, || {
-            s.grid.fit_and_sort(&s.x_pred, &mut s.order);
+            s.grid
+                .fit_and_sort(if dfsph { &s.x } else { &s.x_pred }, &mut s.order);
             let o = &s.order;
-            gather(&s.x_pred, o, &mut s.scratch_v2);
-            std::mem::swap(&mut s.x_pred, &mut s.scratch_v2);
+            if !dfsph {
+                gather(&s.x_pred, o, &mut s.scratch_v2);
+                std::mem::swap(&mut s.x_pred, &mut s.scratch_v2);
+            }
             gather(&s.x, o, &mut s.scratch_v2);
             std::mem::swap(&mut s.x, &mut s.scratch_v2);
             gather(&s.v, o, &mut s.scratch_v2);
@@ -1184,7 +1190,6 @@ impl SphSolver {
             std::mem::swap(&mut s.id, &mut s.scratch_u);
             // DFSPH's pressure, summed over both solves, is half-made at its sort
             // (WCSPH computes its pressure after the sort).
-            let dfsph = s.params.method == SphMethod::Dfsph;
             let pressure = dfsph.then_some(&mut s.pressure);
             // Continuity density is state: it moves with its particle.
             let continuity = s.params.density_method == DensityMethod::Continuity;
@@ -1199,10 +1204,11 @@ impl SphSolver {
                     std::mem::swap(w, &mut s.scratch_f);
                 }
             }
-            s.lanes.load(&s.x_pred, &s.v, &s.mass);
+            let x = if dfsph { &s.x } else { &s.x_pred };
+            s.lanes.load(x, &s.v, &s.mass);
             s.grid.bands_into(BAND_ROWS, &mut s.bands);
             if let Some(per) = &mut s.periodic {
-                per.build(&s.x_pred, &s.v, &s.mass);
+                per.build(x, &s.v, &s.mass);
             }
         });
     }

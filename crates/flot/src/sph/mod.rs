@@ -155,9 +155,9 @@ pub struct SphSolver {
     /// DFSPH: the previous step's κ, to warm-start the solves.
     warm: dfsph::WarmStart,
     // Scratch.
-    /// x*, v, m, then p/ρ² and 1/ρ in SIMD-friendly arrays, for the neighbour loops.
+    /// x* (DFSPH: x), v, m, then p/ρ² and 1/ρ in SIMD-friendly arrays, for the neighbour loops.
     lanes: Lanes,
-    /// WCSPH: the predicted positions x*. DFSPH has none (unused, stale).
+    /// WCSPH: the predicted positions x*. DFSPH does not use it.
     x_pred: Vec<Vec2>,
     /// DFSPH: each particle's non-pressure acceleration (its step bound reads the largest).
     accel: Vec<Vec2>,
@@ -1167,7 +1167,8 @@ impl SphSolver {
         });
     }
 
-    /// Step 3: counting sort by cell of x*, then every array is gathered in cell order.
+    /// Step 3: counting sort by cell of x* (DFSPH: of x), then every array is gathered in
+    /// cell order.
     fn sort_by_cell(&mut self, phase: usize) {
         let s = &mut *self;
         // DFSPH sorts at the positions themselves: it keeps no x*.

@@ -185,7 +185,7 @@ pub struct SphParams {
     /// and 0.7. The bursts come from each step correcting all the density
     /// error the last one left: the fluid is left moving apart, which the
     /// divergence solve (compression only) does not undo. Correcting it over
-    /// two steps removes them at any ω but doubles the error a fluid keeps
+    /// two steps removed them at every ω tried but doubles the error a fluid keeps
     /// (docs/sph-perf-notes.md, 2026-12-23 night and 2026-12-24).
     pub relaxation: f32,
     /// DFSPH: largest part of a particle's density error left by earlier

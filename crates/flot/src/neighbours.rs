@@ -181,6 +181,13 @@ impl CellGrid {
         }
     }
 
+    /// The first sorted index of each cell of the fitted grid, row by row
+    /// (`dims().0` cells a row), and one past the last: cell `c` holds
+    /// `starts[c]..starts[c + 1]`. Valid after a sort.
+    pub fn cell_starts(&self) -> &[u32] {
+        &self.cell_start
+    }
+
     /// Sorted index range of the cells `cx0..=cx1` of row `cy`.
     #[inline(always)]
     pub fn row_range(&self, cy: usize, cx0: usize, cx1: usize) -> Range<usize> {

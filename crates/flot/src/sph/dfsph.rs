@@ -23,6 +23,11 @@
 //! velocity, and they push with the particle's own κᵢ. Only compression is
 //! corrected (eᵢ ≥ 0), so free surfaces are not pulled together.
 //!
+//! Departure from the paper: the density solve starts from the hydrostatic
+//! pressure of the particles' cell columns, not from the last step's κ, and
+//! its update is projected, so that it can take back where that guess is too
+//! high ([`SphSolver::hydrostatic_guess`], [`Residual::update`]).
+//!
 //! Departure from the paper: the update is swept in Gauss–Seidel order, not as
 //! Jacobi iterations. Each particle in turn takes its error at the velocities
 //! the particles before it left, and applies its κᵢ at once, to itself,
@@ -40,12 +45,13 @@ use super::pairs::{Pairs, Sums, gather_dot, gather_scale, viscous_sums};
 use super::{MIN_CHUNK, SphSolver};
 use crate::error::SimError;
 use crate::kernels::{CubicSpline, Kernel, KernelKind, Spiky, WendlandC2};
+use crate::lanes::split_ranges;
 use glam::Vec2;
 use rayon::prelude::*;
 
 /// Phase names of a DFSPH step, in step order.
 pub(super) const PHASES: &[&str] = &[
-    "external forces",
+    "guess + external forces",
     "viscosity",
     "density solve",
     "integrate",
@@ -79,15 +85,20 @@ enum Target {
     Divergence,
 }
 
-/// κᵢ/ρᵢ of the previous step's solves, summed over their iterations, per
-/// particle (sorted with the particles), in the units that do not depend on Δt:
-/// as is for the density solve (its error, from forces over the step, is
-/// O(Δt²), so κ ∝ e/Δt² is not), times Δt for the divergence solve (its error
-/// e = Δt·Dρ/Dt is O(Δt), so κ is O(1/Δt)).
+/// Each solve's first guess of κᵢ/ρᵢ per particle (sorted with the particles),
+/// in the units that do not depend on Δt: as is for the density solve (its
+/// error, from forces over the step, is O(Δt²), so κ ∝ e/Δt² is not), times Δt
+/// for the divergence solve (its error e = Δt·Dρ/Dt is O(Δt), so κ is O(1/Δt)).
+/// The divergence solve's is the previous step's Σκᵢ/ρᵢ·Δt; the density solve's
+/// is the hydrostatic pressure under gravity along −y (`hydrostatic_guess`),
+/// else the previous step's Σκᵢ/ρᵢ.
 #[derive(Debug, Clone, Default)]
 pub(super) struct WarmStart {
-    /// Constant-density solve: Σκᵢ/ρᵢ.
+    /// Constant-density solve: κᵢ/ρᵢ.
     pub density: Vec<f32>,
+    /// The part of `density` that the density solve applies: 1 for the
+    /// hydrostatic guess, `WARM_FRACTION` for the last step's κ.
+    pub density_fraction: f32,
     /// Divergence-free solve: Σκᵢ/ρᵢ·Δt.
     pub divergence: Vec<f32>,
 }
@@ -125,9 +136,15 @@ impl SphSolver {
         // Nor is a sliver's κ (∝ 1/Δt for the residual it corrects) a guess
         // for the next step.
         let keep_warm = dt >= 0.5 * free;
+        let hydrostatic = self.hydrostatic_guess();
         self.external_forces(dt);
         self.non_pressure(dt);
+        // The hydrostatic guess is made anew each step: nothing to keep.
+        let keep_warm = keep_warm && !hydrostatic;
         let (iterations, left) = self.solve(dt, Target::Density(dt / tau), keep_warm, 2);
+        if hydrostatic {
+            self.warm.density.clear();
+        }
         self.stats.density_iterations = iterations;
         // A density solve cut off by its cap leaves the fluid compressed and
         // the next steps worse: a column 400 particles tall at Δx = 0.005 m,
@@ -168,6 +185,91 @@ impl SphSolver {
         self.time += advance;
         self.step += 1;
         Ok(())
+    }
+
+    /// The density solve's first guess, κᵢ/ρᵢ = p_hᵢ/ρᵢ², where gravity points
+    /// along −y: the hydrostatic pressure p_hᵢ = |g|·(mᵢ/2 + the mass above
+    /// particle i in its cell column)/(the column's width), the cells those of
+    /// the last sort. Returns whether it made one; otherwise (gravity with an x
+    /// part, or none) the warm start stays half the last step's κ.
+    ///
+    /// Departure from Bender & Koschier (2017), who warm-start with the last
+    /// step's κ (SPlisHSPlasH with half of it). That guess feeds each step's
+    /// correction into the next, an integrator: in a resting tank the fluid
+    /// settled at the mean tolerance's compression, and whether it stayed at
+    /// rest depended on rounding (over 3–6 s the fastest particle moved at
+    /// 0.03 or at 0.11–0.27 m/s as ω moved by 1e-5; more than half of the last
+    /// κ made it move at 0.26–2.4 m/s in every run). This guess depends on the
+    /// positions alone: the tank rests (0.018–0.042 m/s at Δx = 0.04–0.02 m,
+    /// at the solve's two sweeps a step at 0.04 m), and the 10k dam break
+    /// takes 3.5 sweeps a step instead of 5.3, plus the check after the last
+    /// (docs/sph-perf-notes.md).
+    fn hydrostatic_guess(&mut self) -> bool {
+        let g = self.gravity_now();
+        let n = self.x.len();
+        let s = &mut *self;
+        if g.x != 0.0 || g.y >= 0.0 || n == 0 {
+            s.warm.density_fraction = WARM_FRACTION;
+            return false;
+        }
+        s.warm.density_fraction = 1.0;
+        s.counters.time(0, || {
+            let (grid, x, mass) = (&s.grid, &s.x, &s.mass);
+            let (nx, ny) = grid.dims();
+            let starts = grid.cell_starts();
+            let cell = |c: usize| starts[c] as usize..starts[c + 1] as usize;
+            // The mass of each cell, then the mass above each cell in its
+            // column: from the top row down, a row at a time.
+            let cells = &mut s.scratch_cells;
+            cells.clear();
+            cells.resize(2 * nx * ny, 0.0);
+            let (cell_mass, above) = cells.split_at_mut(nx * ny);
+            let uniform = s.lists.uniform_mass.then(|| mass[0]);
+            cell_mass
+                .par_chunks_mut(nx)
+                .enumerate()
+                .for_each(|(cy, row)| {
+                    for (cx, m) in row.iter_mut().enumerate() {
+                        let r = cell(cy * nx + cx);
+                        *m = match uniform {
+                            Some(m0) => r.len() as f32 * m0,
+                            None => mass[r].iter().sum(),
+                        };
+                    }
+                });
+            for cy in (0..ny.saturating_sub(1)).rev() {
+                let (lo, hi) = above.split_at_mut((cy + 1) * nx);
+                let (row, up) = (&mut lo[cy * nx..], &hi[..nx]);
+                let up_mass = &cell_mass[(cy + 1) * nx..(cy + 2) * nx];
+                for ((a, &u), &m) in row.iter_mut().zip(up).zip(up_mass) {
+                    *a = u + m;
+                }
+            }
+            let (above, scale, inv_rho) = (&*above, -g.y / grid.cell_size(), &s.lanes.inv_rho);
+            let warm = &mut s.warm.density;
+            warm.clear();
+            warm.resize(n, 0.0);
+            // Rows hold consecutive particles: each row's part of the guess.
+            let rows = split_ranges(warm, (0..ny).map(|cy| grid.row_range(cy, 0, nx - 1)));
+            rows.into_par_iter().enumerate().for_each(|(cy, out)| {
+                let first = starts[cy * nx] as usize;
+                let row = cy * nx..(cy + 1) * nx;
+                for (c, &above) in row.clone().zip(&above[row]) {
+                    let r = cell(c);
+                    for i in r.clone() {
+                        let yi = x[i].y;
+                        let within: f32 = x[r.clone()]
+                            .iter()
+                            .zip(&mass[r.clone()])
+                            .map(|(xj, &m)| if xj.y > yi { m } else { 0.0 })
+                            .sum();
+                        let p = scale * (above + within + 0.5 * mass[i]);
+                        out[i - first] = p * inv_rho[i] * inv_rho[i];
+                    }
+                }
+            });
+        });
+        true
     }
 
     /// Sorts by cell at the current positions, then the neighbour lists with
@@ -213,7 +315,8 @@ impl SphSolver {
     /// 2–3% with the approach only.
     ///
     /// The same pass applies the constant-density solve's warm start (see
-    /// [`SphSolver::solve`]): κᵢ/ρᵢ = ½ of the last step's, for every particle,
+    /// [`SphSolver::solve`]): its κᵢ/ρᵢ (the hydrostatic guess, or ½ of the
+    /// last step's), for every particle,
     /// vᵢ −= Δt (κᵢ/ρᵢ Σⱼ mⱼ∇Wᵢⱼ + Σⱼ mⱼ(κⱼ/ρⱼ)∇Wᵢⱼ), walls included in the
     /// first sum. It depends on the lists and κ only, not on v, so it adds to
     /// the viscous update exactly as a sweep of its own after it did (which
@@ -225,9 +328,10 @@ impl SphSolver {
         let s = &mut *self;
         let out = &mut s.scratch_vv;
         out.resize(n, (Vec2::ZERO, Vec2::ZERO));
-        // Scaling by a power of two is exact: WARM_FRACTION·Σ w is the sum of
+        // Scaling by a power of two is exact: fraction·Σ w is the sum of
         // the scaled terms, bit for bit.
         let warm = (s.warm.density.len() == n).then_some(&s.warm.density);
+        let fraction = s.warm.density_fraction;
         s.counters.time(1, || {
             let (v, inv_rho) = (&s.v, &s.lanes.inv_rho);
             s.lists.map(out, |i, p, ws| {
@@ -244,7 +348,7 @@ impl SphSolver {
                 let v = vi + a * dt + 0.5 * eps * smooth - wall * approach;
                 match warm {
                     Some(w) => {
-                        let push = (ws.grad_total * w[i] + scaled) * WARM_FRACTION;
+                        let push = (ws.grad_total * w[i] + scaled) * fraction;
                         (v - push * dt, a)
                     }
                     None => (v, a),
@@ -265,12 +369,16 @@ impl SphSolver {
     /// errors left (fractions of ρ₀), as each particle's error was when visited.
     ///
     /// Warm start (Bender & Koschier 2017 warm-start both solves with the last
-    /// step's κ): particles first get half the previous step's κ (as
-    /// SPlisHSPlasH's DFSPH does; see [`WarmStart`] for its Δt scaling), all of
-    /// them in the density solve (applied already, with the viscosity:
-    /// [`SphSolver::non_pressure`]), those its first error sweep finds diverging
-    /// in the divergence solve; then the iterations correct the rest.
-    /// A shortened step (`keep_warm` false) uses the guess but keeps it for the next.
+    /// step's κ): the density solve starts, for every particle, from the
+    /// hydrostatic guess ([`SphSolver::hydrostatic_guess`]; without gravity
+    /// along −y, from half the last step's κ, as SPlisHSPlasH's DFSPH does),
+    /// applied already with the viscosity ([`SphSolver::non_pressure`]); the
+    /// divergence solve from half its last κ, for the particles its first error
+    /// sweep finds diverging (see [`WarmStart`] for the Δt scaling). Then the
+    /// iterations correct the rest: the density solve's may also take pressure
+    /// back ([`Residual::update`]), and it stops on errors checked after its
+    /// last sweep. A shortened step (`keep_warm` false) uses the guess but
+    /// keeps it for the next.
     fn solve(
         &mut self,
         dt: f32,
@@ -298,6 +406,7 @@ impl SphSolver {
             s.pressure.clear();
             s.pressure.resize(n, 0.0);
         }
+        let fraction = s.warm.density_fraction;
         let warm = match target {
             Target::Density(_) => &mut s.warm.density,
             Target::Divergence => &mut s.warm.divergence,
@@ -337,7 +446,7 @@ impl SphSolver {
                 // changes nothing can tell.
                 let v = &s.v;
                 let sums = s.lists.map_sum(kappa, |i, p, ws| {
-                    let e = residual.at(i, &p, ws, v, 0, density);
+                    let e = residual.signed(i, &p, ws, v, 0, density).max(0.0);
                     (e, e as f64)
                 });
                 if judge(sums).2 {
@@ -370,7 +479,7 @@ impl SphSolver {
                     .zip(warm.par_iter().zip(density.par_iter()))
                     .with_min_len(MIN_CHUNK)
                     .for_each(|((p, a), (&w, &rho))| {
-                        let k = WARM_FRACTION * w;
+                        let k = fraction * w;
                         *p += k * rho * rho;
                         *a += k;
                     });
@@ -413,10 +522,10 @@ impl SphSolver {
                     &s.bands,
                     &mut s.v,
                     [&mut s.pressure, applied],
-                    |i, p, ws, v, off| {
-                        let e = residual.at(i, &p, ws, v, off, density);
-                        let q = e * gain[i];
-                        if q > 0.0 {
+                    |i, p, ws, v, off, [_, total]| {
+                        let e = residual.signed(i, &p, ws, v, off, density);
+                        let (q, e) = residual.update(e, gain[i], total);
+                        if q != 0.0 {
                             let c = q * dt;
                             v[i - off] -= ws.grad_total * c;
                             let pairs = p.j.iter().zip(p.g.chunks_exact(2));
@@ -436,7 +545,24 @@ impl SphSolver {
                     },
                 );
                 iter += 1;
-                let (error, peak, within) = judge(sums);
+                let (mut error, mut peak, mut within) = judge(sums);
+                // A sweep takes each error before the particle's own update,
+                // which stays an upper bound only while updates push apart;
+                // once one may take pressure back, a particle's error can grow
+                // after it was taken. So the density solve stops on errors
+                // checked after its last sweep. Without the check, the dam
+                // break's largest single-particle error was 4.1% at Δx = 0.01 m
+                // (`flot validate --only dam-break-dfsph`; 0.73% with it).
+                if within && iter >= 2 && matches!(target, Target::Density(_)) {
+                    let v = &s.v;
+                    let errors = &mut s.scratch_check;
+                    errors.resize(n, 0.0);
+                    let sums = s.lists.map_sum(errors, |i, p, ws| {
+                        let e = residual.signed(i, &p, ws, v, 0, density).max(0.0);
+                        (e, e as f64)
+                    });
+                    (error, peak, within) = judge(sums);
+                }
                 // At least two iterations (Bender & Koschier 2017, Algorithm 2).
                 if within && (iter >= 2 || target == Target::Divergence) {
                     return (iter, None);
@@ -478,10 +604,34 @@ struct Residual {
 }
 
 impl Residual {
-    /// eᵢ ≥ 0 at the velocities `v` (particle j's at `v[j − off]`) from
-    /// Dρᵢ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ + Σ_b m_b vᵢ·∇W_ib.
+    /// One visit's κᵢ/ρᵢ increment and error eᵢ ≥ 0, from the signed error
+    /// `e` ([`Residual::signed`]), the gain ωαᵢ/(Δt²ρᵢ) and the particle's
+    /// κᵢ/ρᵢ so far in this step (`total`, the warm start included). The
+    /// density solve's update is
+    /// projected (Gauss–Seidel on the complementarity problem κᵢ ≥ 0,
+    /// ρ*ᵢ ≤ ρ₀, κᵢ(ρ*ᵢ − ρ₀) = 0): where the particle is no longer
+    /// compressed, it takes back pressure, down to a total of zero. The
+    /// hydrostatic guess over-estimates the pressure where the flow's is
+    /// lower (a falling column), and an update that only adds could not take
+    /// that back: the dam break's fronts ran 72–99% off with 0.6–0.8 of a
+    /// guess from the columns' fluid height. The divergence solve only adds,
+    /// as before.
     #[inline(always)]
-    fn at(
+    fn update(&self, e: f32, gain: f32, total: f32) -> (f32, f32) {
+        match self.target {
+            Target::Density(_) => ((total + e * gain).max(0.0) - total, e.max(0.0)),
+            Target::Divergence => {
+                let e = e.max(0.0);
+                (e * gain, e)
+            }
+        }
+    }
+
+    /// The error eᵢ at the velocities `v` (particle j's at `v[j − off]`) from
+    /// Dρᵢ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ + Σ_b m_b vᵢ·∇W_ib, signed: the solves
+    /// correct its positive part.
+    #[inline(always)]
+    fn signed(
         &self,
         i: usize,
         p: &Pairs<'_>,
@@ -497,10 +647,10 @@ impl Residual {
             // overlap of 148% (particles placed at random) became
             // velocities of 1.9 km/s.
             Target::Density(w) => {
-                (((density[i] - self.rho0) * w).min(self.residual_cap) + self.dt * rate).max(0.0)
+                ((density[i] - self.rho0) * w).min(self.residual_cap) + self.dt * rate
             }
             // κ = e·α/Δt² for both: the divergence error e is Dρ/Dt·Δt.
-            Target::Divergence => (rate * self.dt).max(0.0),
+            Target::Divergence => rate * self.dt,
         }
     }
 }

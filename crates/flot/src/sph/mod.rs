@@ -173,6 +173,10 @@ pub struct SphSolver {
     scratch_v2: Vec<Vec2>,
     scratch_vv: Vec<(Vec2, Vec2)>,
     scratch_f: Vec<f32>,
+    /// DFSPH: the density solve's check after its last sweep.
+    scratch_check: Vec<f32>,
+    /// DFSPH: the mass above each cell of its column.
+    scratch_cells: Vec<f32>,
     scratch_u: Vec<u32>,
     grid: CellGrid,
     boundary: Boundary,
@@ -895,6 +899,8 @@ impl SphSolver {
             scratch_v2: Vec::with_capacity(n),
             scratch_vv: Vec::new(),
             scratch_f: Vec::with_capacity(n),
+            scratch_check: Vec::new(),
+            scratch_cells: Vec::new(),
             scratch_u: Vec::with_capacity(n),
             boundary,
             forces: Vec::new(),

@@ -425,8 +425,9 @@ impl PairLists {
 impl PairLists {
     /// Visits every particle once, band by band, each band's particles in
     /// sorted order, with read and write access to the velocities of its whole
-    /// neighbourhood: `visit(i, pairs, sums, view, off)` (velocity of j at
-    /// `view[j - off]`) returns particle i's results, added into `out[k][i]`,
+    /// neighbourhood: `visit(i, pairs, sums, view, off, now)` (velocity of j at
+    /// `view[j - off]`, `now[k]` the value of `out[k][i]` so far) returns
+    /// particle i's results, added into `out[k][i]`,
     /// and its error, summed and maximised as in [`PairLists::map_sum`]. A visit
     /// sees the velocities that the visits before it left: a Gauss–Seidel
     /// sweep. Even bands run in parallel, then odd ones, whose neighbourhoods
@@ -437,7 +438,7 @@ impl PairLists {
         bands: &[Band],
         v: &mut [Vec2],
         out: [&mut [f32]; N],
-        visit: impl Fn(usize, Pairs<'_>, &Sums, &mut [Vec2], usize) -> ([f32; N], f64) + Sync,
+        visit: impl Fn(usize, Pairs<'_>, &Sums, &mut [Vec2], usize, [f32; N]) -> ([f32; N], f64) + Sync,
     ) -> (f64, f64) {
         let (blocks, sums) = (&self.blocks, &self.sums);
         // Each band's views of the outputs (over the particles it owns) and
@@ -472,7 +473,8 @@ impl PairLists {
                 let off = band.around.start;
                 for (k, i) in band.own.clone().enumerate() {
                     let p = blocks[i / BLOCK].pairs(i % BLOCK);
-                    let (r, e) = visit(i, p, &sums[i], view, off);
+                    let now = std::array::from_fn(|o| out[o][k]);
+                    let (r, e) = visit(i, p, &sums[i], view, off, now);
                     for (o, r) in out.iter_mut().zip(r) {
                         o[k] += r;
                     }

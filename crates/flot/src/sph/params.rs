@@ -176,17 +176,14 @@ pub struct SphParams {
     /// ran 23% ahead of Martin & Moyce instead of 20%); most later steps take 2–14.
     pub max_iterations: u32,
     /// DFSPH: relaxation ω of both solves' Gauss–Seidel updates,
-    /// κ = ω·e·α/Δt², 0.1 ..= 1. Default 0.8: at 0.9 and 1 the hydrostatic
-    /// tank stepped to frames of 0.01 s moved in bursts over 3–6 s in every
-    /// run tried (0.09–0.17 m/s, against a settled 0.027); lower takes more
-    /// iterations (dam break, 10k, 397 steps: 5.3 a step at 0.8, 4.3 at 1).
-    /// At 0.75–0.8 whether a burst comes within 3–6 s depends on rounding:
-    /// ω ± 1e-5 gave 0.03 or 0.17–0.27 m/s at 0.8, 0.11 at 0.75, 0.03 at 0.78
-    /// and 0.7. The bursts come from each step correcting all the density
-    /// error the last one left: the fluid is left moving apart, which the
-    /// divergence solve (compression only) does not undo. Correcting it over
-    /// two steps removed them at every ω tried but doubles the error a fluid keeps
-    /// (docs/sph-perf-notes.md, 2026-12-23 night and 2026-12-24).
+    /// κ = ω·e·α/Δt², 0.1 ..= 1. Default 0.8. With the density solve's
+    /// hydrostatic first guess, ω hardly changes the iterations (dam break,
+    /// 10k, 397 steps: 3.5 a step at 0.8, 3.6 at 0.9 and 1), and the resting
+    /// tank stays at rest at ω = 0.7–0.9 (fastest particle over 3–6 s
+    /// 0.018–0.034 m/s at Δx = 0.04 and 0.03 m; 0.035–0.042 at 0.02 m up to
+    /// ω = 0.8, 0.056 at 0.9). With the last step's κ as warm start, 0.9 and 1
+    /// moved it in bursts, and at 0.75–0.8 rounding decided whether a burst
+    /// came (docs/sph-perf-notes.md, 2026-12-23 night and 2026-12-24).
     pub relaxation: f32,
     /// DFSPH: largest part of a particle's density error left by earlier
     /// steps (ρ − ρ₀, a fraction of ρ₀) that one step's density solve

@@ -93,6 +93,36 @@ fn dfsph_tank_stays_at_rest_when_stepped_to_frames() {
     }
 }
 
+/// A resting tank rests whatever the rounding, and its density solve needs
+/// no more than its two sweeps a step: the hydrostatic first guess holds it
+/// up. With half of the last step's κ as warm start instead, stepped to frames
+/// of 0.01 s, ω = 0.80002 and 0.80003 (rounding away from the default's 0.8)
+/// moved it in bursts of 0.20 and 0.27 m/s over 3–6 s, and the three took 2.75–3.23
+/// iterations at the frames' last steps.
+#[test]
+fn dfsph_tank_rests_whatever_the_rounding() {
+    for omega in ["0.8", "0.80002", "0.80003"] {
+        let mut s = sim(
+            "hydrostatic",
+            &[("solver.method", "\"dfsph\""), ("solver.relaxation", omega)],
+        );
+        let (mut fastest, mut iterations, mut frames) = (0.0f64, 0u64, 0u64);
+        for k in 1..=600 {
+            s.advance_to(k as f64 * 0.01).expect("stable");
+            let d = s.diagnostics();
+            if k > 300 {
+                fastest = fastest.max(d.max_speed);
+                iterations += d.pressure_iterations;
+                frames += 1;
+            }
+        }
+        let per_step = iterations as f64 / frames as f64;
+        eprintln!("DFSPH tank at ω = {omega}: {fastest:.4} m/s, {per_step:.2} iterations a step");
+        assert!(fastest < 0.05, "ω = {omega}: {fastest} m/s");
+        assert!(per_step < 2.2, "ω = {omega}: {per_step} iterations a step");
+    }
+}
+
 /// The Gauss–Seidel sweeps push each neighbour j by Δt(κᵢ/ρᵢ)mᵢ∇ᵢWᵢⱼ, the
 /// reaction to particle i's own push: with particles of two masses (blocks of
 /// two spacings, pressed into each other), no gravity and the walls out of

@@ -31,14 +31,18 @@ def flot_run(out, method):
     dx = float(next(l for l in scene.splitlines() if l.startswith("spacing")).split("=")[1])
     h = 0.5 * dx
     t = load(os.path.join(out, "flot-%s.time" % method)) or {}
+    # run.json: flot's own timing of its stepping, as each peer times its loop.
+    timing = load(os.path.join(d, "run.json")) or {}
     return {
         "peer": "flot %s" % method.upper(),
         "particles": int(last["particles"]),
         "simulated_seconds": float(last["t"]),
         "steps": int(last["step"]),
-        # flot run: the whole process (scene setup and two CSV frames included).
-        "wall_seconds": t.get("process_wall"),
-        "cpu_seconds": (t.get("process_user", 0) + t.get("process_sys", 0)) if t else None,
+        # The stepping alone, as the peers' runners time theirs (setup and the two
+        # CSV frames apart; before run.json, the whole process was charged).
+        "wall_seconds": timing.get("stepping_wall_seconds"),
+        "cpu_seconds": timing.get("stepping_cpu_seconds"),
+        "process_wall": t.get("process_wall"),
         "front": max(xs) + h,
         # Column-integrated over a 0.1 m strip at the left wall (robust to lone particles).
         "height_at_left_wall": sum(1 for x in xs if x < 0.1) * (1.0 * 2.0 / len(xs)) / 0.1,

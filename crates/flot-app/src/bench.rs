@@ -98,7 +98,7 @@ struct Report {
 
 /// User + system CPU time of this process so far (Linux, /proc/self/stat fields
 /// 14–15 in USER_HZ = 100 ticks per second, fixed by the kernel's ABI).
-fn process_cpu_seconds() -> Option<f64> {
+pub(crate) fn process_cpu_seconds() -> Option<f64> {
     let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
     // The command name (field 2) may contain spaces: count fields after its ')'.
     let rest = stat.rsplit_once(')')?.1;

@@ -1,6 +1,7 @@
 //! `flot run`: headless runs writing the scene, statistics and particle or
 //! grid files (CSV, and VTK through [`crate::vtk`]).
 
+use crate::bench::process_cpu_seconds;
 use crate::cli::{Format, RunArgs, check_until, load_scene, with_threads};
 use crate::vtk;
 use anyhow::{Context, Result, bail};
@@ -10,13 +11,16 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 /// Runs the scene and writes `scene.toml`, `stats.csv`, `frames.csv` and, per
 /// frame, `particles/NNNNNN.csv` (particle solvers) and/or `grid/NNNNNN.csv`
 /// (grid solvers; FLIP writes both, and `frames.csv` names the particle file);
 /// with `--format vtk`, `.vtp` / `.vti` files instead or as well, and the
-/// `particles.pvd` / `grid.pvd` collections.
+/// `particles.pvd` / `grid.pvd` collections; at the end `run.json`, where the
+/// run's wall clock went ([`Timing`]), also printed as one line.
 pub fn run(args: RunArgs) -> Result<()> {
+    let started = Instant::now();
     let scene = load_scene(&args.scene, &args.set)?;
     if let Some(t) = args.until {
         check_until(t)?;
@@ -85,9 +89,25 @@ pub fn run(args: RunArgs) -> Result<()> {
     );
     let until = args.until;
     let steps = args.steps;
+    // Wall clock of the steps alone and of the frames' files, apart: a peer's
+    // figure times its stepping loop (benches/peers), and the rest is not the
+    // solver's.
+    let (mut stepping, mut writing) = (Duration::ZERO, Duration::ZERO);
+    let mut cpu_stepping = 0.0;
+    let mut setup = Duration::ZERO;
     let result = with_threads(args.threads, || -> Result<()> {
         let mut frame = 0u64;
+        let mut timed_step = |f: &mut dyn FnMut() -> Result<(), flot::SimError>| {
+            let (t0, cpu0) = (Instant::now(), process_cpu_seconds());
+            let r = f();
+            stepping += t0.elapsed();
+            if let (Some(a), Some(b)) = (cpu0, process_cpu_seconds()) {
+                cpu_stepping += b - a;
+            }
+            r
+        };
         let mut write_frame = |sim: &Simulation, frame: &mut u64| -> Result<()> {
+            let t0 = Instant::now();
             let file = |dir: &str, ext: &str| format!("{dir}/{:06}.{ext}", *frame);
             let name = file(frame_dir, frame_ext);
             if has_particles && csv {
@@ -123,8 +143,10 @@ pub fn run(args: RunArgs) -> Result<()> {
                 d.pressure_iterations
             )?;
             *frame += 1;
+            writing += t0.elapsed();
             Ok(())
         };
+        setup = started.elapsed();
         write_frame(&sim, &mut frame)?;
         match (until, steps) {
             (Some(t_end), _) => {
@@ -132,7 +154,7 @@ pub fn run(args: RunArgs) -> Result<()> {
                 let mut k = 1u64;
                 loop {
                     let t = (k as f64 * every).min(t_end);
-                    sim.advance_to(t)?;
+                    timed_step(&mut || sim.advance_to(t).map(drop))?;
                     write_frame(&sim, &mut frame)?;
                     bar.set_position((t * 1000.0) as u64);
                     bar.set_message(format!("t = {t:.3} s"));
@@ -145,7 +167,7 @@ pub fn run(args: RunArgs) -> Result<()> {
             (None, Some(n)) => {
                 let mut next = every.unwrap_or(f64::INFINITY);
                 for i in 0..n {
-                    sim.step()?;
+                    timed_step(&mut || sim.step())?;
                     if sim.time() >= next {
                         write_frame(&sim, &mut frame)?;
                         next += every.unwrap_or(f64::INFINITY);
@@ -168,7 +190,57 @@ pub fn run(args: RunArgs) -> Result<()> {
     if vtk && has_grid {
         vti.write()?;
     }
-    result?
+    result??;
+    let timing = Timing {
+        simulated_seconds: sim.time(),
+        steps: sim.diagnostics().step,
+        threads: rayon_threads(args.threads),
+        total_wall_seconds: started.elapsed().as_secs_f64(),
+        setup_wall_seconds: setup.as_secs_f64(),
+        stepping_wall_seconds: stepping.as_secs_f64(),
+        stepping_cpu_seconds: cpu_stepping,
+        output_wall_seconds: writing.as_secs_f64(),
+    };
+    let json = serde_json::to_string_pretty(&timing).expect("plain numbers serialise");
+    fs::write(out.join("run.json"), json + "\n").context("cannot write run.json")?;
+    eprintln!(
+        "t = {} s in {} steps: {:.3} s of wall clock stepping ({:.4} simulated s per wall s), \
+         {:.3} s writing frames, {:.3} s setting up",
+        format_number(timing.simulated_seconds, 6),
+        timing.steps,
+        timing.stepping_wall_seconds,
+        timing.simulated_seconds / timing.stepping_wall_seconds.max(1e-9),
+        timing.output_wall_seconds,
+        timing.setup_wall_seconds,
+    );
+    Ok(())
+}
+
+/// Where a `flot run` spent its wall clock (`run.json`), seconds.
+#[derive(serde::Serialize)]
+struct Timing {
+    /// Simulated time reached.
+    simulated_seconds: f64,
+    /// Solver steps taken.
+    steps: u64,
+    /// Worker threads.
+    threads: usize,
+    /// The whole run, from reading the scene to the last file.
+    total_wall_seconds: f64,
+    /// Reading the scene and building the simulation.
+    setup_wall_seconds: f64,
+    /// Stepping alone (`advance_to` / `step` calls).
+    stepping_wall_seconds: f64,
+    /// The process's CPU time (user + system) over the same calls, all
+    /// threads; 10 ms resolution; 0 where /proc/self/stat is not readable.
+    stepping_cpu_seconds: f64,
+    /// Writing the frames' files and the statistics rows.
+    output_wall_seconds: f64,
+}
+
+/// The worker threads a run uses: `--threads`, or rayon's default.
+fn rayon_threads(threads: Option<usize>) -> usize {
+    threads.unwrap_or_else(rayon::current_num_threads)
 }
 
 /// Writes `x,y,vx,vy,density,pressure` (SI units), one row per particle in id order.

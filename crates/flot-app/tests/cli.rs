@@ -89,6 +89,27 @@ fn run_writes_scene_stats_frames_and_particles() {
     assert_eq!(lines.count(), 625, "every particle written");
     let scene = std::fs::read_to_string(dir.join("scene.toml")).expect("scene.toml");
     assert!(scene.contains("name = \"hydrostatic\""));
+    // run.json: where the wall clock went, its parts within the whole.
+    let timing: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).expect("run.json"))
+            .expect("run.json is JSON");
+    let num = |k: &str| timing[k].as_f64().expect(k);
+    assert_eq!(num("simulated_seconds"), 0.01);
+    let last_step: f64 = stats
+        .lines()
+        .last()
+        .expect("rows")
+        .split(',')
+        .nth(1)
+        .expect("step")
+        .parse()
+        .expect("a number");
+    assert_eq!(num("steps"), last_step, "the steps of stats.csv");
+    assert_eq!(num("threads"), 1.0);
+    let parts =
+        num("setup_wall_seconds") + num("stepping_wall_seconds") + num("output_wall_seconds");
+    assert!(num("stepping_wall_seconds") > 0.0 && num("output_wall_seconds") > 0.0);
+    assert!(parts <= num("total_wall_seconds"), "{timing}");
 }
 
 #[test]

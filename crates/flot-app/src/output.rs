@@ -92,20 +92,11 @@ pub fn run(args: RunArgs) -> Result<()> {
     // Wall clock of the steps alone and of the frames' files, apart: a peer's
     // figure times its stepping loop (benches/peers), and the rest is not the
     // solver's.
-    let (mut stepping, mut writing) = (Duration::ZERO, Duration::ZERO);
-    let mut cpu_stepping = 0.0;
+    let mut stepping = Clock::default();
+    let mut writing = Duration::ZERO;
     let mut setup = Duration::ZERO;
     let result = with_threads(args.threads, || -> Result<()> {
         let mut frame = 0u64;
-        let mut timed_step = |f: &mut dyn FnMut() -> Result<(), flot::SimError>| {
-            let (t0, cpu0) = (Instant::now(), process_cpu_seconds());
-            let r = f();
-            stepping += t0.elapsed();
-            if let (Some(a), Some(b)) = (cpu0, process_cpu_seconds()) {
-                cpu_stepping += b - a;
-            }
-            r
-        };
         let mut write_frame = |sim: &Simulation, frame: &mut u64| -> Result<()> {
             let t0 = Instant::now();
             let file = |dir: &str, ext: &str| format!("{dir}/{:06}.{ext}", *frame);
@@ -154,7 +145,9 @@ pub fn run(args: RunArgs) -> Result<()> {
                 let mut k = 1u64;
                 loop {
                     let t = (k as f64 * every).min(t_end);
-                    timed_step(&mut || sim.advance_to(t).map(drop))?;
+                    stepping.start();
+                    sim.advance_to(t)?;
+                    stepping.stop();
                     write_frame(&sim, &mut frame)?;
                     bar.set_position((t * 1000.0) as u64);
                     bar.set_message(format!("t = {t:.3} s"));
@@ -166,14 +159,20 @@ pub fn run(args: RunArgs) -> Result<()> {
             }
             (None, Some(n)) => {
                 let mut next = every.unwrap_or(f64::INFINITY);
+                // Timed between frames, not per step: a small scene's step is
+                // as short as reading the CPU time.
+                stepping.start();
                 for i in 0..n {
-                    timed_step(&mut || sim.step())?;
+                    sim.step()?;
                     if sim.time() >= next {
+                        stepping.stop();
                         write_frame(&sim, &mut frame)?;
+                        stepping.start();
                         next += every.unwrap_or(f64::INFINITY);
                     }
                     bar.set_position(i + 1);
                 }
+                stepping.stop();
                 write_frame(&sim, &mut frame)?;
             }
             (None, None) => bail!("give --until SECONDS or --steps N"),
@@ -197,8 +196,8 @@ pub fn run(args: RunArgs) -> Result<()> {
         threads: rayon_threads(args.threads),
         total_wall_seconds: started.elapsed().as_secs_f64(),
         setup_wall_seconds: setup.as_secs_f64(),
-        stepping_wall_seconds: stepping.as_secs_f64(),
-        stepping_cpu_seconds: cpu_stepping,
+        stepping_wall_seconds: stepping.wall.as_secs_f64(),
+        stepping_cpu_seconds: stepping.cpu,
         output_wall_seconds: writing.as_secs_f64(),
     };
     let json = serde_json::to_string_pretty(&timing).expect("plain numbers serialise");
@@ -214,6 +213,31 @@ pub fn run(args: RunArgs) -> Result<()> {
         timing.setup_wall_seconds,
     );
     Ok(())
+}
+
+/// Wall clock and process CPU time summed over the spans between `start` and
+/// `stop`.
+#[derive(Default)]
+struct Clock {
+    wall: Duration,
+    /// Seconds, all threads.
+    cpu: f64,
+    since: Option<(Instant, Option<f64>)>,
+}
+
+impl Clock {
+    fn start(&mut self) {
+        self.since = Some((Instant::now(), process_cpu_seconds()));
+    }
+
+    fn stop(&mut self) {
+        if let Some((t0, cpu0)) = self.since.take() {
+            self.wall += t0.elapsed();
+            if let (Some(a), Some(b)) = (cpu0, process_cpu_seconds()) {
+                self.cpu += b - a;
+            }
+        }
+    }
 }
 
 /// Where a `flot run` spent its wall clock (`run.json`), seconds.

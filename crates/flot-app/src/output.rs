@@ -8,6 +8,7 @@ use anyhow::{Context, Result, bail};
 use flot::Simulation;
 use flot::params::format_number;
 use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -275,14 +276,29 @@ fn write_particles(sim: &Simulation, path: &Path) -> Result<()> {
     writeln!(f, "x,y,vx,vy,density,pressure")?;
     if let Some(p) = sim.particles() {
         let mut idx: Vec<usize> = (0..p.len()).collect();
-        idx.sort_by_key(|&i| p.id[i]);
-        for i in idx {
-            let (x, v) = (p.position[i], p.velocity[i]);
-            writeln!(
-                f,
-                "{},{},{},{},{},{}",
-                x.x, x.y, v.x, v.y, p.density[i], p.pressure[i]
-            )?;
+        // Ids are unique: an unstable sort gives the same order.
+        idx.sort_unstable_by_key(|&i| p.id[i]);
+        // The rows formatted in parallel, a block per task, and written in
+        // order: the same bytes. Formatting the floats is the cost (a 100k
+        // frame took 95 ms on one thread).
+        let blocks: Vec<Vec<u8>> = idx
+            .par_chunks(4096)
+            .map(|rows| {
+                let mut buf = Vec::with_capacity(rows.len() * 64);
+                for &i in rows {
+                    let (x, v) = (p.position[i], p.velocity[i]);
+                    writeln!(
+                        buf,
+                        "{},{},{},{},{},{}",
+                        x.x, x.y, v.x, v.y, p.density[i], p.pressure[i]
+                    )
+                    .expect("writing into memory does not fail");
+                }
+                buf
+            })
+            .collect();
+        for b in &blocks {
+            f.write_all(b)?;
         }
     }
     f.flush()?;

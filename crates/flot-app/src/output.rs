@@ -96,7 +96,9 @@ pub fn run(args: RunArgs) -> Result<()> {
     let mut stepping = Clock::default();
     let mut writing = Duration::ZERO;
     let mut setup = Duration::ZERO;
+    let mut threads = 0;
     let result = with_threads(args.threads, || -> Result<()> {
+        threads = rayon::current_num_threads();
         let mut frame = 0u64;
         let mut write_frame = |sim: &Simulation, frame: &mut u64| -> Result<()> {
             let t0 = Instant::now();
@@ -194,7 +196,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     let timing = Timing {
         simulated_seconds: sim.time(),
         steps: sim.diagnostics().step,
-        threads: rayon_threads(args.threads),
+        threads,
         total_wall_seconds: started.elapsed().as_secs_f64(),
         setup_wall_seconds: setup.as_secs_f64(),
         stepping_wall_seconds: stepping.wall.as_secs_f64(),
@@ -248,24 +250,21 @@ struct Timing {
     simulated_seconds: f64,
     /// Solver steps taken.
     steps: u64,
-    /// Worker threads.
+    /// Worker threads of the run's pool.
     threads: usize,
     /// The whole run, from reading the scene to the last file.
     total_wall_seconds: f64,
-    /// Reading the scene and building the simulation.
+    /// Reading the scene, building the simulation and the thread pool,
+    /// creating the output directory and its first files.
     setup_wall_seconds: f64,
     /// Stepping alone (`advance_to` / `step` calls).
     stepping_wall_seconds: f64,
     /// The process's CPU time (user + system) over the same calls, all
-    /// threads; 10 ms resolution; 0 where /proc/self/stat is not readable.
+    /// threads; read to 10 ms at each end of every stretch between frames;
+    /// 0 where /proc/self/stat is not readable.
     stepping_cpu_seconds: f64,
     /// Writing the frames' files and the statistics rows.
     output_wall_seconds: f64,
-}
-
-/// The worker threads a run uses: `--threads`, or rayon's default.
-fn rayon_threads(threads: Option<usize>) -> usize {
-    threads.unwrap_or_else(rayon::current_num_threads)
 }
 
 /// Writes `x,y,vx,vy,density,pressure` (SI units), one row per particle in id order.

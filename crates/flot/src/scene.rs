@@ -729,10 +729,18 @@ impl Scene {
                             .ok_or_else(|| SceneError::invalid(&here, "no such field"))?
                     }
                     toml::Value::Array(a) => {
-                        let i: usize = key
-                            .parse()
-                            .map_err(|_| SceneError::invalid(&here, "expected an array index"))?;
                         let n = a.len();
+                        let i: usize = key.parse().map_err(|_| {
+                            let parent = &keys[..depth].join(".");
+                            SceneError::invalid(
+                                &here,
+                                format!(
+                                    "{parent} is an array of {n} elements: give an index \
+                                     (0 ..= {}, as in {parent}.0) or the whole array",
+                                    n.saturating_sub(1)
+                                ),
+                            )
+                        })?;
                         let slot = a.get_mut(i).ok_or_else(|| {
                             SceneError::invalid(
                                 &here,
@@ -999,6 +1007,21 @@ mod tests {
         assert_eq!(s.blocks[0].height, 0.5);
         assert_eq!(s.gravity[1], -5.0);
         assert_eq!(p.kernel, crate::kernels::KernelKind::Spiky);
+    }
+
+    #[test]
+    fn a_named_key_into_an_array_says_how_to_index_it() {
+        let mut s = Scene::builtin("dam-break").expect("built-in");
+        let e = s
+            .set_path("gravity.y", "-5")
+            .expect_err("gravity is an array");
+        let text = e.to_string();
+        assert_eq!(error_path(&e), "gravity.y");
+        assert!(
+            text.contains("gravity is an array of 2 elements") && text.contains("gravity.0"),
+            "{text}"
+        );
+        assert_eq!(s.gravity[1], -9.81, "a refused edit changes nothing");
     }
 
     fn error_path(e: &SceneError) -> String {

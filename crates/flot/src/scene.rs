@@ -731,15 +731,16 @@ impl Scene {
                     toml::Value::Array(a) => {
                         let n = a.len();
                         let i: usize = key.parse().map_err(|_| {
-                            let parent = &keys[..depth].join(".");
-                            SceneError::invalid(
-                                &here,
-                                format!(
+                            let parent = keys[..depth].join(".");
+                            let how = match n {
+                                0 => format!("{parent} is an empty array: give the whole array"),
+                                _ => format!(
                                     "{parent} is an array of {n} elements: give an index \
                                      (0 ..= {}, as in {parent}.0) or the whole array",
-                                    n.saturating_sub(1)
+                                    n - 1
                                 ),
-                            )
+                            };
+                            SceneError::invalid(&here, how)
                         })?;
                         let slot = a.get_mut(i).ok_or_else(|| {
                             SceneError::invalid(
@@ -1022,6 +1023,11 @@ mod tests {
             "{text}"
         );
         assert_eq!(s.gravity[1], -9.81, "a refused edit changes nothing");
+        let mut cavity = Scene::builtin("lid-cavity").expect("built-in");
+        let e = cavity
+            .set_path("blocks.x", "1")
+            .expect_err("the cavity has no blocks");
+        assert!(e.to_string().contains("blocks is an empty array"), "{e}");
     }
 
     fn error_path(e: &SceneError) -> String {

@@ -14,7 +14,9 @@
 //!    paper corrects all of it: an overlapping start explodes);
 //! 3. positions x ← x + Δt v*, neighbours, density and the factor αᵢ at the new x;
 //! 4. divergence-free solve: iterate until Dρ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ is within
-//!    `divergence_tolerance` (as |Dρ/Dt|·Δt/ρ₀) on average.
+//!    `divergence_tolerance` (as |Dρ/Dt|·Δt/ρ₀) on average. Its first check
+//!    also takes the next step's pair sums of step 1, which are used when it
+//!    needs no iteration (`SphSolver::non_pressure`).
 //!
 //! Both solves share one update: κᵢ = ω eᵢ αᵢ (eᵢ the density or divergence error
 //! over Δt² or Δt), vᵢ ← vᵢ − Δt Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ)∇Wᵢⱼ − Δt Σ_b m_b (κᵢ/ρᵢ)∇W_ib,
@@ -101,6 +103,17 @@ pub(super) struct WarmStart {
     pub density_fraction: f32,
     /// Divergence-free solve: Σκᵢ/ρᵢ·Δt.
     pub divergence: Vec<f32>,
+    /// The step and the gravity that the hydrostatic guess in `density` was
+    /// made for, after the sort of the step before ([`SphSolver::hydrostatic_guess`]).
+    pub guess_for: Option<(u64, Vec2)>,
+    /// The next step's non-pressure sums, taken by the last step's divergence
+    /// check (see [`SphSolver::non_pressure`]).
+    pub next: Vec<NextSums>,
+    /// The step `next` holds the sums of: set when the divergence solve
+    /// needed no iteration, so the check saw the step's final velocities.
+    pub next_for: Option<u64>,
+    /// Whether `next`'s warm-start sum is of `density` (there was one).
+    pub next_warm: bool,
 }
 
 impl WarmStart {
@@ -108,7 +121,29 @@ impl WarmStart {
     pub fn clear(&mut self) {
         self.density.clear();
         self.divergence.clear();
+        self.forget_ahead();
     }
+
+    /// Forgets what was made ahead for the next step: its hydrostatic guess
+    /// and its non-pressure sums.
+    pub fn forget_ahead(&mut self) {
+        self.guess_for = None;
+        self.next_for = None;
+    }
+}
+
+/// One particle's sums of the non-pressure pass ([`SphSolver::non_pressure`],
+/// [`viscous_sums`]), with the divergence check's error, taken in one pass.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct NextSums {
+    /// Σⱼ fₖ(1/ρᵢ + 1/ρⱼ)(vᵢ − vⱼ).
+    visc: Vec2,
+    /// Σⱼ wₖ(1/ρᵢ + 1/ρⱼ)(vᵢ − vⱼ).
+    smooth: Vec2,
+    /// Σⱼ mⱼ(κⱼ/ρⱼ)∇Wᵢⱼ of the density solve's warm start.
+    scaled: Vec2,
+    /// The divergence error eᵢ ≥ 0.
+    error: f32,
 }
 
 impl SphSolver {
@@ -144,6 +179,7 @@ impl SphSolver {
         let (iterations, left) = self.solve(dt, Target::Density(dt / tau), keep_warm, 2);
         if hydrostatic {
             self.warm.density.clear();
+            self.warm.forget_ahead();
         }
         self.stats.density_iterations = iterations;
         // A density solve cut off by its cap leaves the fluid compressed and
@@ -173,6 +209,12 @@ impl SphSolver {
         });
         self.walls_and_checks(4, None)?;
         with_kernel!(self.params.kernel, h, |k| self.neighbourhood(&k));
+        self.time += advance;
+        self.step += 1;
+        // The next step's guess, made now (it needs only this sort and the
+        // densities), so that the divergence check can take the next step's
+        // non-pressure sums with it.
+        self.hydrostatic_guess();
         // The divergence solve's residual is corrected by the next density solve.
         self.stats.divergence_iterations = self.solve(dt, Target::Divergence, keep_warm, 7).0;
         self.max_speed = self
@@ -182,8 +224,6 @@ impl SphSolver {
             .map(|v| v.length_squared())
             .reduce(|| 0.0, f32::max)
             .sqrt();
-        self.time += advance;
-        self.step += 1;
         Ok(())
     }
 
@@ -191,7 +231,9 @@ impl SphSolver {
     /// along −y: the hydrostatic pressure p_hᵢ = |g|·(mᵢ/2 + the mass above
     /// particle i in its cell column)/(the column's width), the cells those of
     /// the last sort. Returns whether it made one; otherwise (gravity with an x
-    /// part, or none) the warm start stays half the last step's κ.
+    /// part, or none) the warm start stays half the last step's κ. Made at the
+    /// end of the step before, after its sort, for the step it is for
+    /// ([`WarmStart::guess_for`]); made again only if something changed since.
     ///
     /// Departure from Bender & Koschier (2017), who warm-start with the last
     /// step's κ (SPlisHSPlasH with half of it). That guess feeds each step's
@@ -213,6 +255,12 @@ impl SphSolver {
             return false;
         }
         s.warm.density_fraction = 1.0;
+        if s.warm.guess_for == Some((s.step, g)) && s.warm.density.len() == n {
+            return true;
+        }
+        // A new guess: the sums taken with the old one are not the next step's.
+        s.warm.guess_for = Some((s.step, g));
+        s.warm.next_for = None;
         s.counters.time(0, || {
             let (grid, x, mass) = (&s.grid, &s.x, &s.mass);
             let (nx, ny) = grid.dims();
@@ -321,38 +369,66 @@ impl SphSolver {
     /// first sum. It depends on the lists and κ only, not on v, so it adds to
     /// the viscous update exactly as a sweep of its own after it did (which
     /// was 0.2 ms of a 2.9 ms step on two threads).
+    ///
+    /// The pair sums of this pass are taken by the last step's divergence
+    /// check, in its pass over the pairs, when that solve needed no iteration
+    /// (its velocities are then this step's, up to gravity, which moves every
+    /// particle alike and leaves vᵢ − vⱼ as it was) and no interaction force
+    /// acts; this pass is then a pass over the particles only. On the 10k dam
+    /// break, every step but the first (docs/sph-perf-notes.md).
     fn non_pressure(&mut self, dt: f32) {
         let (nu, eps) = (self.params.viscosity, self.params.artificial_viscosity);
         let inv_rho0 = 1.0 / self.params.rest_density;
         let n = self.x.len();
         let s = &mut *self;
-        let out = &mut s.scratch_vv;
-        out.resize(n, (Vec2::ZERO, Vec2::ZERO));
         // Scaling by a power of two is exact: fraction·Σ w is the sum of
         // the scaled terms, bit for bit.
         let warm = (s.warm.density.len() == n).then_some(&s.warm.density);
         let fraction = s.warm.density_fraction;
-        s.counters.time(1, || {
-            let (v, inv_rho) = (&s.v, &s.lanes.inv_rho);
-            s.lists.map(out, |i, p, ws| {
-                let (vi, iri) = (v[i], inv_rho[i]);
-                let (visc, smooth, scaled) = match warm {
-                    Some(w) => viscous_sums::<true>(&p, vi, iri, v, inv_rho, w),
-                    None => viscous_sums::<false>(&p, vi, iri, v, inv_rho, &[]),
-                };
-                let (visc, smooth) = (visc + ws.f * (iri + inv_rho0) * vi, -smooth);
-                let wall = (0.5 * eps * ws.w * (iri + inv_rho0)).min(1.0);
-                let into = ws.wall_grad.normalize_or_zero();
-                let approach = into * vi.dot(into).max(0.0);
-                let a = nu * visc;
-                let v = vi + a * dt + 0.5 * eps * smooth - wall * approach;
-                match warm {
-                    Some(w) => {
-                        let push = (ws.grad_total * w[i] + scaled) * fraction;
-                        (v - push * dt, a)
-                    }
-                    None => (v, a),
+        let ahead = s.warm.next_for == Some(s.step)
+            && s.warm.next.len() == n
+            && s.warm.next_warm == warm.is_some()
+            && s.forces.is_empty();
+        let (inv_rho, sums) = (&s.lanes.inv_rho, &s.lists.sums);
+        // vᵢ and aᵢ from particle i's pair sums.
+        let update = |i: usize, vi: Vec2, (visc, smooth, scaled): (Vec2, Vec2, Vec2)| {
+            let (iri, ws) = (inv_rho[i], &sums[i]);
+            let (visc, smooth) = (visc + ws.f * (iri + inv_rho0) * vi, -smooth);
+            let wall = (0.5 * eps * ws.w * (iri + inv_rho0)).min(1.0);
+            let approach = ws.into_walls * vi.dot(ws.into_walls).max(0.0);
+            let a = nu * visc;
+            let v = vi + a * dt + 0.5 * eps * smooth - wall * approach;
+            match warm {
+                Some(w) => {
+                    let push = (ws.grad_total * w[i] + scaled) * fraction;
+                    (v - push * dt, a)
                 }
+                None => (v, a),
+            }
+        };
+        s.counters.time(1, || {
+            if ahead {
+                let next = &s.warm.next;
+                s.v.par_iter_mut()
+                    .zip(s.accel.par_iter_mut())
+                    .enumerate()
+                    .with_min_len(MIN_CHUNK)
+                    .for_each(|(i, (v, a))| {
+                        let t = &next[i];
+                        (*v, *a) = update(i, *v, (t.visc, t.smooth, t.scaled));
+                    });
+                return;
+            }
+            let out = &mut s.scratch_vv;
+            out.resize(n, (Vec2::ZERO, Vec2::ZERO));
+            let v = &s.v;
+            s.lists.map(out, |i, p, _| {
+                let vi = v[i];
+                let (visc, smooth, scaled, _) = match warm {
+                    Some(w) => viscous_sums::<true, false>(&p, vi, inv_rho[i], v, inv_rho, w),
+                    None => viscous_sums::<false, false>(&p, vi, inv_rho[i], v, inv_rho, &[]),
+                };
+                update(i, vi, (visc, smooth, scaled))
             });
             s.v.par_iter_mut()
                 .zip(s.accel.par_iter_mut())
@@ -407,9 +483,14 @@ impl SphSolver {
             s.pressure.resize(n, 0.0);
         }
         let fraction = s.warm.density_fraction;
-        let warm = match target {
-            Target::Density(_) => &mut s.warm.density,
-            Target::Divergence => &mut s.warm.divergence,
+        // The divergence check also applies the next step's density guess,
+        // if there is one (see `non_pressure`).
+        let (warm, guess) = match target {
+            Target::Density(_) => (&mut s.warm.density, None),
+            Target::Divergence => (
+                &mut s.warm.divergence,
+                (s.warm.density.len() == n).then_some(&s.warm.density),
+            ),
         };
         let has_warm = warm.len() == n;
         let (kappa, applied) = (&mut s.scratch_a, &mut s.scratch_b);
@@ -443,15 +524,38 @@ impl SphSolver {
             };
             if target == Target::Divergence {
                 // Often no iteration is needed at all, which only a sweep that
-                // changes nothing can tell.
-                let v = &s.v;
-                let sums = s.lists.map_sum(kappa, |i, p, ws| {
-                    let e = residual.signed(i, &p, ws, v, 0, density).max(0.0);
-                    (e, e as f64)
+                // changes nothing can tell. The same pass over the pairs takes
+                // the next step's non-pressure sums (see `non_pressure`).
+                let (v, inv_rho) = (&s.v, &s.lanes.inv_rho);
+                let next = &mut s.warm.next;
+                next.resize(n, NextSums::default());
+                let sums = s.lists.map_sum(next, |i, p, ws| {
+                    let (vi, iri) = (v[i], inv_rho[i]);
+                    let (visc, smooth, scaled, dot) = match guess {
+                        Some(w) => viscous_sums::<true, true>(&p, vi, iri, v, inv_rho, w),
+                        None => viscous_sums::<false, true>(&p, vi, iri, v, inv_rho, &[]),
+                    };
+                    let rate = ws.grad_total.dot(vi) - dot;
+                    let error = residual.error(i, rate, density).max(0.0);
+                    let t = NextSums {
+                        visc,
+                        smooth,
+                        scaled,
+                        error,
+                    };
+                    (t, error as f64)
                 });
                 if judge(sums).2 {
+                    s.warm.next_for = Some(s.step);
+                    s.warm.next_warm = guess.is_some();
                     return (0, None);
                 }
+                s.warm.next_for = None;
+                kappa
+                    .par_iter_mut()
+                    .zip(s.warm.next.par_iter())
+                    .with_min_len(MIN_CHUNK)
+                    .for_each(|(k, t)| *k = t.error);
             }
             // κᵢ/ρᵢ = gainᵢ·eᵢ (after the check: a solve that needs no iteration
             // needs no gain), the factor taken out of the iterations: a division
@@ -640,7 +744,17 @@ impl Residual {
         off: usize,
         density: &[f32],
     ) -> f32 {
-        let rate = ws.grad_total.dot(v[i - off]) - gather_dot(p, v, off);
+        self.error(
+            i,
+            ws.grad_total.dot(v[i - off]) - gather_dot(p, v, off),
+            density,
+        )
+    }
+
+    /// The signed error of particle i from its Dρᵢ/Dt (`rate`), see
+    /// [`Residual::signed`].
+    #[inline(always)]
+    fn error(&self, i: usize, rate: f32, density: &[f32]) -> f32 {
         match self.target {
             // The residual from earlier steps is corrected by at most
             // `max_residual_correction` per step: corrected at once, an
@@ -652,5 +766,92 @@ impl Residual {
             // κ = e·α/Δt² for both: the divergence error e is Dρ/Dt·Δt.
             Target::Divergence => rate * self.dt,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Scene;
+    use crate::sim::{PointForce, Solver};
+
+    /// The 0.04 m DFSPH dam break after `steps` steps.
+    fn dam_break(steps: usize) -> SphSolver {
+        let mut scene = Scene::builtin("dam-break").expect("built-in scene");
+        for (p, v) in [
+            ("solver.method", "\"dfsph\""),
+            ("solver.spacing", "0.04"),
+            ("solver.viscosity", "0.01"),
+        ] {
+            scene.set_path(p, v).expect("valid override");
+        }
+        let mut s = SphSolver::new(&scene).expect("scene builds");
+        for _ in 0..steps {
+            s.step(f64::INFINITY).expect("stable");
+        }
+        s
+    }
+
+    /// The start of a step, up to the density solve: the velocities and
+    /// non-pressure accelerations it leaves.
+    fn start_of_step(s: &mut SphSolver, dt: f32) -> (Vec<Vec2>, Vec<Vec2>) {
+        s.hydrostatic_guess();
+        s.external_forces(dt);
+        s.non_pressure(dt);
+        (s.v.clone(), s.accel.clone())
+    }
+
+    #[test]
+    fn sums_taken_ahead_by_the_divergence_check_match_a_pass_of_their_own() {
+        // The divergence check takes the next step's viscous, XSPH and
+        // warm-start sums, at velocities without that step's gravity: they
+        // must be the sums of the next step's own velocities and guess, up
+        // to rounding.
+        let mut a = dam_break(30);
+        assert_eq!(a.warm.next_for, Some(a.step), "no sums taken ahead");
+        assert!(a.hydrostatic_guess(), "the guess of the next step");
+        a.external_forces(1e-3);
+        let n = a.x.len();
+        assert_eq!(a.warm.density.len(), n, "a warm start to sum");
+        let mut fresh = vec![(Vec2::ZERO, Vec2::ZERO, Vec2::ZERO, 0.0); n];
+        let (v, inv_rho, w) = (&a.v, &a.lanes.inv_rho, &a.warm.density);
+        a.lists.map(&mut fresh, |i, p, _| {
+            viscous_sums::<true, false>(&p, v[i], inv_rho[i], v, inv_rho, w)
+        });
+        let ahead = |t: &NextSums, k: usize| [t.visc, t.smooth, t.scaled][k];
+        let own = |f: &(Vec2, Vec2, Vec2, f32), k: usize| [f.0, f.1, f.2][k];
+        for (k, what) in ["viscous", "XSPH", "warm-start"].into_iter().enumerate() {
+            let scale = fresh.iter().map(|f| own(f, k).length()).fold(0.0, f32::max);
+            let worst = a
+                .warm
+                .next
+                .iter()
+                .zip(&fresh)
+                .map(|(t, f)| (ahead(t, k) - own(f, k)).length())
+                .fold(0.0, f32::max);
+            assert!(scale > 0.0, "{what} sums all zero");
+            assert!(
+                worst <= 1e-4 * scale,
+                "{what} sums differ by {worst} (largest {scale})"
+            );
+        }
+    }
+
+    #[test]
+    fn an_interaction_force_makes_the_sums_anew() {
+        // A force that moves some particles and not others changes vᵢ − vⱼ
+        // after the check: the step makes its own sums, the same bits as
+        // a step that had none taken ahead.
+        let mut a = dam_break(30);
+        assert_eq!(a.warm.next_for, Some(a.step), "no sums taken ahead");
+        a.set_forces(&[PointForce {
+            center: Vec2::new(0.5, 0.5),
+            radius: 0.3,
+            strength: 50.0,
+        }]);
+        let mut b = a.clone();
+        b.warm.next_for = None;
+        let dt = 1e-3;
+        assert!(start_of_step(&mut a, dt) == start_of_step(&mut b, dt));
     }
 }

@@ -1201,6 +1201,8 @@ impl SphSolver {
             // Continuity density is state: it moves with its particle.
             let continuity = s.params.density_method == DensityMethod::Continuity;
             let density = continuity.then_some(&mut s.density);
+            // What was made ahead for the next step was made for the old order.
+            s.warm.forget_ahead();
             for w in [&mut s.warm.density, &mut s.warm.divergence]
                 .into_iter()
                 .chain(pressure)

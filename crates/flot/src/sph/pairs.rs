@@ -145,8 +145,10 @@ pub(super) struct Sums {
     /// Σⱼ mⱼ∇ᵢWᵢⱼ + Σ_b m_b∇ᵢW_ib: with it, a sweep's Σⱼ mⱼ(aᵢ − aⱼ)∇Wᵢⱼ is
     /// aᵢ·(this) − Σⱼ aⱼ mⱼ∇Wᵢⱼ, one gather per pair ([`gather_dot`], [`gather_scale`]).
     pub grad_total: Vec2,
-    /// Σ_b m_b∇ᵢW_ib: points into the walls near the particle.
-    pub wall_grad: Vec2,
+    /// The direction of Σ_b m_b∇ᵢW_ib, into the walls near the particle (zero
+    /// away from them), normalised here, where the build's other work hides
+    /// the square root and the division, rather than in a pass of its own.
+    pub into_walls: Vec2,
     /// Σ_b m_bW_ib.
     pub w: f32,
     /// Σ_b m_b (x_ib·∇ᵢW_ib)/(r² + η²).
@@ -359,7 +361,7 @@ impl PairLists {
                     let wall_grad = Vec2::new(total(bx), total(by));
                     *ws = Sums {
                         grad_total: wall_grad + Vec2::new(sx, sy),
-                        wall_grad,
+                        into_walls: wall_grad.normalize_or_zero(),
                         w: total(bw),
                         f: total(bf),
                     };
@@ -529,6 +531,12 @@ fn gather_quads(p: &Pairs<'_>, term: impl Fn(usize) -> [f32; 2]) -> (Quad, Quad,
 #[inline(always)]
 pub(super) fn gather_dot(p: &Pairs<'_>, a: &[Vec2], off: usize) -> f32 {
     let (lo, hi, rest) = gather_quads(p, |j| a[j - off].to_array());
+    dot_total(lo, hi, rest)
+}
+
+/// The total of [`gather_quads`]' partial sums of a dot product, in a fixed order.
+#[inline(always)]
+fn dot_total(lo: Quad, hi: Quad, rest: [f32; 2]) -> f32 {
     let (l, h) = (lo.to_array(), hi.to_array());
     ((l[0] + l[2]) + (h[0] + h[2])) + ((l[1] + l[3]) + (h[1] + h[3])) + (rest[0] + rest[1])
 }
@@ -557,16 +565,17 @@ fn vector_total(lo: Quad, hi: Quad, rest: [f32; 2]) -> Vec2 {
 /// 1/ρⱼ duplicated across its two lanes), partial sums added in a fixed order.
 /// With `WARM`, also [`gather_scale`]`(p, s)` in the same loop over the pairs,
 /// bit for bit (the same partial sums in the same order); without, `s` is not
-/// read and the third sum is zero.
+/// read and the third sum is zero. With `DOT`, also [`gather_dot`]`(p, v, 0)`,
+/// bit for bit, from the same loads of vⱼ (zero without).
 #[inline(always)]
-pub(super) fn viscous_sums<const WARM: bool>(
+pub(super) fn viscous_sums<const WARM: bool, const DOT: bool>(
     p: &Pairs<'_>,
     vi: Vec2,
     iri: f32,
     v: &[Vec2],
     inv_rho: &[f32],
     s: &[f32],
-) -> (Vec2, Vec2, Vec2) {
+) -> (Vec2, Vec2, Vec2, f32) {
     let (j4, f4, w4, g8) = (
         p.j.chunks_exact(4),
         p.f.chunks_exact(4),
@@ -587,6 +596,7 @@ pub(super) fn viscous_sums<const WARM: bool>(
     let vi2 = Quad::from([vi.x, vi.y, vi.x, vi.y]);
     let iri4 = Quad::splat(iri);
     let [mut visc, mut smooth, mut lo_s, mut hi_s] = [Quad::ZERO; 4];
+    let (mut lo_d, mut hi_d) = (Quad::ZERO, Quad::ZERO);
     for (((j, f), w), g) in j4.zip(f4).zip(w4).zip(g8) {
         let [a, b, c, d] = [0, 1, 2, 3].map(|l| j[l] as usize);
         let ir = iri4 + Quad::from([inv_rho[a], inv_rho[b], inv_rho[c], inv_rho[d]]);
@@ -595,23 +605,39 @@ pub(super) fn viscous_sums<const WARM: bool>(
             Quad::from([w[0], w[1], w[2], w[3]]),
         );
         let (cf, cw) = (f * ir, w * ir);
-        let lo = vi2 - Quad::from([v[a].x, v[a].y, v[b].x, v[b].y]);
-        let hi = vi2 - Quad::from([v[c].x, v[c].y, v[d].x, v[d].y]);
+        let (vab, vcd) = (
+            Quad::from([v[a].x, v[a].y, v[b].x, v[b].y]),
+            Quad::from([v[c].x, v[c].y, v[d].x, v[d].y]),
+        );
+        let (lo, hi) = (vi2 - vab, vi2 - vcd);
         visc += lo * cf.unpack_lo(cf) + hi * cf.unpack_hi(cf);
         smooth += lo * cw.unpack_lo(cw) + hi * cw.unpack_hi(cw);
+        let (g_lo, g_hi) = (
+            Quad::from([g[0], g[1], g[2], g[3]]),
+            Quad::from([g[4], g[5], g[6], g[7]]),
+        );
         if WARM {
-            lo_s += Quad::from([g[0], g[1], g[2], g[3]]) * Quad::from([s[a], s[a], s[b], s[b]]);
-            hi_s += Quad::from([g[4], g[5], g[6], g[7]]) * Quad::from([s[c], s[c], s[d], s[d]]);
+            lo_s += g_lo * Quad::from([s[a], s[a], s[b], s[b]]);
+            hi_s += g_hi * Quad::from([s[c], s[c], s[d], s[d]]);
+        }
+        if DOT {
+            lo_d += g_lo * vab;
+            hi_d += g_hi * vcd;
         }
     }
-    let (mut rv, mut rs, mut rest) = (Vec2::ZERO, Vec2::ZERO, [0.0f32; 2]);
+    let (mut rv, mut rs, mut rest, mut rest_d) = (Vec2::ZERO, Vec2::ZERO, [0.0f32; 2], [0.0f32; 2]);
     for (((&j, &f), &w), g) in jr.iter().zip(fr).zip(wr).zip(gr.chunks_exact(2)) {
-        let (dv, irs) = (vi - v[j as usize], iri + inv_rho[j as usize]);
+        let (vj, irs) = (v[j as usize], iri + inv_rho[j as usize]);
+        let dv = vi - vj;
         rv += dv * (f * irs);
         rs += dv * (w * irs);
         if WARM {
             rest[0] += g[0] * s[j as usize];
             rest[1] += g[1] * s[j as usize];
+        }
+        if DOT {
+            rest_d[0] += g[0] * vj.x;
+            rest_d[1] += g[1] * vj.y;
         }
     }
     let pair = |q: Quad| {
@@ -619,7 +645,8 @@ pub(super) fn viscous_sums<const WARM: bool>(
         Vec2::new(a[0] + a[2], a[1] + a[3])
     };
     let scaled = vector_total(lo_s, hi_s, rest);
-    (pair(visc) + rv, pair(smooth) + rs, scaled)
+    let dot = dot_total(lo_d, hi_d, rest_d);
+    (pair(visc) + rv, pair(smooth) + rs, scaled, dot)
 }
 
 /// The offsets xᵢ − xⱼ (x and y) of the neighbours `js` of a particle at
@@ -718,8 +745,11 @@ mod tests {
             assert!((v.y as f64 - sy).abs() < tol, "scale y, {len} pairs");
             // The viscous sums, with s as 1/ρ and a[0] as particle i's velocity.
             let (vi, iri) = (a[0], s[0]);
-            let (visc, smooth, scaled) = viscous_sums::<true>(&p, vi, iri, &a, &s, &s);
+            let (visc, smooth, scaled, dot) = viscous_sums::<true, true>(&p, vi, iri, &a, &s, &s);
             assert_eq!(scaled, gather_scale(&p, &s), "the fused sum, {len} pairs");
+            assert_eq!(dot, gather_dot(&p, &a, 0), "the fused dot, {len} pairs");
+            let alone = viscous_sums::<false, false>(&p, vi, iri, &a, &s, &[]);
+            assert_eq!((alone.0, alone.1), (visc, smooth), "{len} pairs");
             let (mut want_v, mut want_s) = ([0.0f64; 2], [0.0f64; 2]);
             for k in 0..len {
                 let jk = j[k] as usize;

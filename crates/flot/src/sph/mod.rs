@@ -1203,10 +1203,15 @@ impl SphSolver {
             let density = continuity.then_some(&mut s.density);
             // What was made ahead for the next step was made for the old order.
             s.warm.forget_ahead();
-            for w in [&mut s.warm.density, &mut s.warm.divergence]
-                .into_iter()
-                .chain(pressure)
-                .chain(density)
+            let warm = &mut s.warm;
+            for w in [
+                &mut warm.density,
+                &mut warm.divergence,
+                &mut warm.correction,
+            ]
+            .into_iter()
+            .chain(pressure)
+            .chain(density)
             {
                 if w.len() == o.len() {
                     gather(w, o, &mut s.scratch_f);

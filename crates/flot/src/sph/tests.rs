@@ -123,6 +123,37 @@ fn dfsph_tank_rests_whatever_the_rounding() {
     }
 }
 
+/// A finer tank (Δx = 0.02 m, 50 rows) has a flow pressure of its own that the
+/// hydrostatic guess misses; half the last step's correction carries it to the
+/// next, and the density solve keeps to its two sweeps a step. From the guess
+/// alone, over 2–3 s: 2.71 sweeps a step, 0.039 J of kinetic energy at most
+/// (with the correction: 2.00, 0.0093 J).
+#[test]
+fn dfsph_finer_tank_rests_on_two_sweeps_a_step() {
+    let mut s = sim(
+        "hydrostatic",
+        &[("solver.method", "\"dfsph\""), ("solver.spacing", "0.02")],
+    );
+    let (mut fastest, mut energy, mut iterations, mut frames) = (0.0f64, 0.0f64, 0u64, 0u64);
+    for k in 1..=300 {
+        s.advance_to(k as f64 * 0.01).expect("stable");
+        let d = s.diagnostics();
+        if k > 200 {
+            fastest = fastest.max(d.max_speed);
+            energy = energy.max(d.kinetic_energy);
+            iterations += d.pressure_iterations;
+            frames += 1;
+        }
+    }
+    let per_step = iterations as f64 / frames as f64;
+    eprintln!(
+        "DFSPH tank at Δx = 0.02 m: {fastest:.4} m/s, {energy:.2e} J, {per_step:.2} iterations a step"
+    );
+    assert!(fastest < 0.1, "{fastest} m/s");
+    assert!(energy < 0.02, "{energy} J");
+    assert!(per_step < 2.2, "{per_step} iterations a step");
+}
+
 /// The Gauss–Seidel sweeps push each neighbour j by Δt(κᵢ/ρᵢ)mᵢ∇ᵢWᵢⱼ, the
 /// reaction to particle i's own push: with particles of two masses (blocks of
 /// two spacings, pressed into each other), no gravity and the walls out of

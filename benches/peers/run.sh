@@ -23,7 +23,8 @@ BIG="${BIG:-100000}"         # particles of the WCSPH throughput comparison
 BIG_STEPS="${BIG_STEPS:-100}"
 SKIP="${SKIP:-}"
 # Rounds of every run, one after the other; with more than one, each round goes to
-# OUT/roundK and the DFSPH ratios' median over the rounds is printed at the end.
+# OUT/roundK and the DFSPH ratios' median over the rounds, and the ratio of each solver's
+# fastest round, are printed at the end.
 ROUNDS="${ROUNDS:-1}"
 # Space-separated PATH=VALUE overrides for every flot run and bench (the peers are not
 # changed), then for its WCSPH or DFSPH ones only (a WCSPH-only setting such as

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Table of the peer benchmark's results: `summarize.py OUT_DIR THREADS` (run.sh calls it),
-and `summarize.py --rounds DIR...`: each round's DFSPH ratios and their median (ROUNDS=N)."""
+and `summarize.py --rounds DIR...`: each round's DFSPH ratios, their median and the ratio of
+each solver's fastest round (ROUNDS=N)."""
 
 import csv
 import json
@@ -116,12 +117,25 @@ def dfsph_ratios(rows):
 
 def rounds(dirs):
     """Each round's DFSPH ratios and their median: on a shared machine one round's
-    ratio moves with the load of its minutes, a median over rounds much less."""
+    ratio moves with the load of its minutes, a median over rounds much less.
+    Then the ratio of each solver's fastest round: a stretch of load only ever
+    slows a run, so each solver's fastest is the nearest to its unloaded speed
+    (flot's run of about one second is hit harder by a short stretch than a
+    peer's of ten)."""
     per_peer = {}
+    best = {}
     print()
     print("flot DFSPH relative to each peer, per round (wall clock / CPU time):")
     for k, d in enumerate(dirs, 1):
-        for r, rw, rc in dfsph_ratios(load_rows(d, quiet=True)):
+        rows = load_rows(d, quiet=True)
+        for r in rows:
+            if r["peer"] == "flot WCSPH":
+                continue
+            b = best.setdefault(r["peer"], [None, None])
+            for i, key in enumerate(("sim_per_wall", "sim_per_cpu")):
+                if r[key] is not None and (b[i] is None or r[key] > b[i]):
+                    b[i] = r[key]
+        for r, rw, rc in dfsph_ratios(rows):
             per_peer.setdefault(r["peer"], []).append((rw, rc))
             print("  round %d  vs %-45s %sx / %sx" % (k, r["peer"], fmt(rw, ".2f"), fmt(rc, ".2f")))
     for peer, rs in per_peer.items():
@@ -130,6 +144,11 @@ def rounds(dirs):
         print("  median of %d rounds vs %-35s wall-clock %sx   CPU-time %sx"
               % (len(rs), peer, fmt(statistics.median(walls) if walls else None, ".2f"),
                  fmt(statistics.median(cpus) if cpus else None, ".2f")))
+    flot = best.get("flot DFSPH")
+    for peer in per_peer:
+        ratio = [f / p if f and p else None for f, p in zip(flot or [None, None], best[peer])]
+        print("  fastest round over fastest vs %-29s wall-clock %sx   CPU-time %sx"
+              % (peer, fmt(ratio[0], ".2f"), fmt(ratio[1], ".2f")))
 
 
 def main():

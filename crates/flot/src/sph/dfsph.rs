@@ -252,10 +252,11 @@ impl SphSolver {
     /// above particle i in its cell column)/(the column's width), the cells
     /// those of the last sort, and cᵢ what the last step's iterations added to
     /// its own guess (Σ of their κᵢ/ρᵢ, [`WarmStart::correction`]; none after a
-    /// shortened step or one without this guess). Returns whether it made one; otherwise (gravity with an x
-    /// part, or none) the warm start stays half the last step's κ. Made at the
-    /// end of the step before, after its sort, for the step it is for
-    /// ([`WarmStart::guess_for`]); made again only if something changed since.
+    /// shortened step or one without this guess). Returns whether it made one;
+    /// otherwise (gravity with an x part, or none) the warm start stays half
+    /// the last step's κ. Made at the end of the step before, after its sort,
+    /// for the step it is for ([`WarmStart::guess_for`]); made again only if
+    /// something changed since.
     ///
     /// Departure from Bender & Koschier (2017), who warm-start with the last
     /// step's κ (SPlisHSPlasH with half of it). That guess feeds each step's

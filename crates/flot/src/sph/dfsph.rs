@@ -872,6 +872,22 @@ mod tests {
     }
 
     #[test]
+    fn a_step_uses_the_sums_taken_ahead() {
+        // Sums made unusable (NaN) after the check reach the velocities: the
+        // step took them, instead of a pass over the pairs of its own.
+        let mut a = dam_break(30);
+        assert_eq!(a.warm.next_for, Some(a.step), "no sums taken ahead");
+        for t in &mut a.warm.next {
+            t.visc = Vec2::NAN;
+        }
+        let (v, _) = start_of_step(&mut a, 1e-3);
+        assert!(
+            v.iter().all(|v| v.is_nan()),
+            "the sums taken ahead were not used"
+        );
+    }
+
+    #[test]
     fn an_interaction_force_makes_the_sums_anew() {
         // A force that moves some particles and not others changes vᵢ − vⱼ
         // after the check: the step makes its own sums, the same bits as
@@ -885,6 +901,10 @@ mod tests {
         }]);
         let mut b = a.clone();
         b.warm.next_for = None;
+        // Were they used, these would show.
+        for t in &mut a.warm.next {
+            t.visc = Vec2::NAN;
+        }
         let dt = 1e-3;
         assert!(start_of_step(&mut a, dt) == start_of_step(&mut b, dt));
     }

@@ -687,11 +687,20 @@ impl SphSolver {
                 // A sweep takes each error before the particle's own update,
                 // which stays an upper bound only while updates push apart;
                 // once one may take pressure back, a particle's error can grow
-                // after it was taken. So the density solve stops on errors
-                // checked after its last sweep. Without the check, the dam
+                // after it was taken. So the density solve judges the errors
+                // checked after its sweeps, a pass over the pairs: after every
+                // sweep from the second on (Bender & Koschier 2017, Algorithm
+                // 2: at least two iterations). Without the check, the dam
                 // break's largest single-particle error was 4.1% at Δx = 0.01 m
                 // (`flot validate --only dam-break-dfsph`; 0.73% with it).
-                if within && iter >= 2 && matches!(target, Target::Density(_)) {
+                //
+                // The check used to wait until the sweep's own errors were
+                // within, but those (taken mid-sweep) overstate the errors the
+                // sweep leaves: on the 10k dam break, after the second sweep
+                // the check was within on 334 of 397 steps, the sweep's own
+                // errors on 190. Checked after every sweep: 2.39 sweeps and
+                // 1.39 checks a step instead of 2.84 and 1.10.
+                if iter >= 2 && matches!(target, Target::Density(_)) {
                     let v = &s.v;
                     let errors = &mut s.scratch_check;
                     errors.resize(n, 0.0);
@@ -701,7 +710,6 @@ impl SphSolver {
                     });
                     (error, peak, within) = judge(sums);
                 }
-                // At least two iterations (Bender & Koschier 2017, Algorithm 2).
                 if within && (iter >= 2 || target == Target::Divergence) {
                     return (iter, None);
                 }

@@ -263,15 +263,11 @@ impl Lanes {
             (p_over_rho2, Source::Zero(n)),
             (inv_rho, Source::Zero(n)),
         ];
-        let copy = |(dst, src): (&mut Vec<f32>, Source<'_>)| {
-            dst.clear();
-            match src {
-                Source::X(s) => dst.extend(s.iter().map(|p| p.x)),
-                Source::Y(s) => dst.extend(s.iter().map(|p| p.y)),
-                Source::Copy(s) => dst.extend_from_slice(s),
-                Source::Zero(n) => dst.resize(n, 0.0),
-            }
-            dst.extend([0.0; LANES]);
+        let copy = |(dst, src): (&mut Vec<f32>, Source<'_>)| match src {
+            Source::X(s) => fill_lanes(dst, s.iter().map(|p| p.x)),
+            Source::Y(s) => fill_lanes(dst, s.iter().map(|p| p.y)),
+            Source::Copy(s) => fill_lanes(dst, s.iter().copied()),
+            Source::Zero(n) => fill_lanes(dst, std::iter::repeat_n(0.0, n)),
         };
         // Small sets (walls, periodic images) are not worth the tasks.
         if n < 4096 {
@@ -280,6 +276,13 @@ impl Lanes {
             jobs.into_par_iter().for_each(copy);
         }
     }
+}
+
+/// Fills a lane field with `values`, then a pack of zeros (the padding).
+pub fn fill_lanes(dst: &mut Vec<f32>, values: impl Iterator<Item = f32>) {
+    dst.clear();
+    dst.extend(values);
+    dst.extend([0.0; LANES]);
 }
 
 /// Where [`Lanes::load`] takes a field from.

@@ -395,17 +395,26 @@ pub fn wrap_x(p: Vec2, width: f32) -> Vec2 {
 }
 
 /// Gathers `src` through `order` into `dst` (`dst[k] = src[order[k]]`), in
-/// parallel chunks.
+/// parallel chunks from [`PARALLEL_GATHER`] elements on; below, serially (at
+/// 10k particles a parallel gather took longer on two threads than on one).
 pub fn gather<T: Copy + Default + Send + Sync>(src: &[T], order: &[u32], dst: &mut Vec<T>) {
+    let copy = |d: &mut [T], o: &[u32]| {
+        for (d, &i) in d.iter_mut().zip(o) {
+            *d = src[i as usize];
+        }
+    };
     dst.resize(order.len(), T::default());
-    dst.par_chunks_mut(MIN_CHUNK)
-        .zip(order.par_chunks(MIN_CHUNK))
-        .for_each(|(d, o)| {
-            for (d, &i) in d.iter_mut().zip(o) {
-                *d = src[i as usize];
-            }
-        });
+    if order.len() < PARALLEL_GATHER {
+        copy(dst, order);
+    } else {
+        dst.par_chunks_mut(MIN_CHUNK)
+            .zip(order.par_chunks(MIN_CHUNK))
+            .for_each(|(d, o)| copy(d, o));
+    }
 }
+
+/// Elements from which [`gather`] splits its work.
+pub const PARALLEL_GATHER: usize = 1 << 15;
 
 #[cfg(test)]
 mod tests {

@@ -35,7 +35,8 @@ use crate::diagnostics::{Diagnostics, density_errors, energies};
 use crate::error::{SceneError, SimError};
 use crate::kernels::{CubicSpline, Kernel, KernelKind, Spiky, WendlandC2};
 use crate::lanes::{
-    Half, Lane, Lanes, Pack, for_each_chunk, gather_half, lane, low, recip, rsqrt, total, widen,
+    Half, LANES, Lane, Lanes, Pack, fill_lanes, for_each_chunk, gather_half, lane, low, recip,
+    rsqrt, total, widen,
 };
 use crate::neighbours::{Band, CellGrid, PeriodicImages, gather, wrap_x};
 use crate::scene::{Domain, Scene, SolverConfig};
@@ -1183,45 +1184,77 @@ impl SphSolver {
             s.grid
                 .fit_and_sort(if dfsph { &s.x } else { &s.x_pred }, &mut s.order);
             let o = &s.order;
-            if !dfsph {
-                gather(&s.x_pred, o, &mut s.scratch_v2);
-                std::mem::swap(&mut s.x_pred, &mut s.scratch_v2);
-            }
-            gather(&s.x, o, &mut s.scratch_v2);
-            std::mem::swap(&mut s.x, &mut s.scratch_v2);
-            gather(&s.v, o, &mut s.scratch_v2);
-            std::mem::swap(&mut s.v, &mut s.scratch_v2);
-            gather(&s.mass, o, &mut s.scratch_f);
-            std::mem::swap(&mut s.mass, &mut s.scratch_f);
-            gather(&s.id, o, &mut s.scratch_u);
-            std::mem::swap(&mut s.id, &mut s.scratch_u);
+            // What was made ahead for the next step was made for the old order.
+            s.warm.forget_ahead();
+            // The reorderings in two tasks, the vectors' and the scalars', each
+            // a serial run of gathers: a parallel gather each was 61 µs of a
+            // 2.4 ms two-thread DFSPH step at 10k particles, 42 µs on one
+            // thread. DFSPH's lanes (positions and masses) are filled in the
+            // same tasks; WCSPH's also take the velocities, after.
+            let lanes = &mut s.lanes;
+            let (lx, ly, lm) = (&mut lanes.x, &mut lanes.y, &mut lanes.m);
+            let (x_pred, x, v, sv) = (&mut s.x_pred, &mut s.x, &mut s.v, &mut s.scratch_v2);
+            let vectors = || {
+                if !dfsph {
+                    gather(x_pred, o, sv);
+                    std::mem::swap(x_pred, sv);
+                }
+                gather(x, o, sv);
+                std::mem::swap(x, sv);
+                gather(v, o, sv);
+                std::mem::swap(v, sv);
+                if dfsph {
+                    fill_lanes(lx, x.iter().map(|p| p.x));
+                    fill_lanes(ly, x.iter().map(|p| p.y));
+                }
+            };
             // DFSPH's pressure, summed over both solves, is half-made at its sort
             // (WCSPH computes its pressure after the sort).
             let pressure = dfsph.then_some(&mut s.pressure);
             // Continuity density is state: it moves with its particle.
             let continuity = s.params.density_method == DensityMethod::Continuity;
             let density = continuity.then_some(&mut s.density);
-            // What was made ahead for the next step was made for the old order.
-            s.warm.forget_ahead();
+            let (mass, id, sf, su) = (&mut s.mass, &mut s.id, &mut s.scratch_f, &mut s.scratch_u);
             let warm = &mut s.warm;
-            for w in [
-                &mut warm.density,
-                &mut warm.divergence,
-                &mut warm.correction,
-            ]
-            .into_iter()
-            .chain(pressure)
-            .chain(density)
-            {
-                if w.len() == o.len() {
-                    gather(w, o, &mut s.scratch_f);
-                    std::mem::swap(w, &mut s.scratch_f);
+            let scalars = || {
+                gather(mass, o, sf);
+                std::mem::swap(mass, sf);
+                gather(id, o, su);
+                std::mem::swap(id, su);
+                for w in [
+                    &mut warm.density,
+                    &mut warm.divergence,
+                    &mut warm.correction,
+                ]
+                .into_iter()
+                .chain(pressure)
+                .chain(density)
+                {
+                    if w.len() == o.len() {
+                        gather(w, o, sf);
+                        std::mem::swap(w, sf);
+                    }
                 }
+                if dfsph {
+                    fill_lanes(lm, mass.iter().copied());
+                }
+            };
+            rayon::join(vectors, scalars);
+            if dfsph {
+                // DFSPH reads no velocity lanes: empty, so that a read would
+                // fail, not take stale values.
+                let l = &mut s.lanes;
+                l.vx.clear();
+                l.vy.clear();
+                l.p_over_rho2.clear();
+                l.inv_rho.clear();
+                l.inv_rho.resize(s.x.len() + LANES, 0.0);
+            } else {
+                s.lanes.load(&s.x_pred, &s.v, &s.mass);
             }
-            let x = if dfsph { &s.x } else { &s.x_pred };
-            s.lanes.load(x, &s.v, &s.mass);
             s.grid.bands_into(BAND_ROWS, &mut s.bands);
             if let Some(per) = &mut s.periodic {
+                let x = if dfsph { &s.x } else { &s.x_pred };
                 per.build(x, &s.v, &s.mass);
             }
         });

@@ -45,7 +45,7 @@
 //! at the same tolerances.
 
 use super::pairs::{Pairs, Sums, gather_dot, gather_scale, viscous_sums};
-use super::{MIN_CHUNK, SphSolver};
+use super::{Integrate, MIN_CHUNK, SphSolver};
 use crate::error::SimError;
 use crate::kernels::{CubicSpline, Kernel, KernelKind, Spiky, WendlandC2};
 use crate::lanes::split_ranges;
@@ -57,8 +57,7 @@ pub(super) const PHASES: &[&str] = &[
     "guess + external forces",
     "viscosity",
     "density solve",
-    "integrate",
-    "walls + checks",
+    "integrate + walls + checks",
     "neighbours",
     "density + factor",
     "divergence solve",
@@ -220,14 +219,7 @@ impl SphSolver {
                 remedy: "lower solver.max_dt or raise solver.max_iterations",
             });
         }
-        let (x, v) = (&mut self.x, &self.v);
-        self.counters.time(3, || {
-            x.par_iter_mut()
-                .zip(v.par_iter())
-                .with_min_len(MIN_CHUNK)
-                .for_each(|(x, &v)| *x += v * dt);
-        });
-        self.walls_and_checks(4, None)?;
+        self.walls_and_checks(3, Integrate::Positions(dt))?;
         with_kernel!(self.params.kernel, h, |k| self.neighbourhood(&k));
         self.time += advance;
         self.step += 1;
@@ -236,14 +228,18 @@ impl SphSolver {
         // non-pressure sums with it.
         self.hydrostatic_guess();
         // The divergence solve's residual is corrected by the next density solve.
-        self.stats.divergence_iterations = self.solve(dt, Target::Divergence, keep_warm, 7).0;
-        self.max_speed = self
-            .v
-            .par_iter()
-            .with_min_len(MIN_CHUNK)
-            .map(|v| v.length_squared())
-            .reduce(|| 0.0, f32::max)
-            .sqrt();
+        self.stats.divergence_iterations = self.solve(dt, Target::Divergence, keep_warm, 6).0;
+        // A divergence solve that iterated moved the velocities; otherwise the
+        // largest speed is the walls pass's.
+        if self.stats.divergence_iterations > 0 {
+            self.max_speed = self
+                .v
+                .par_iter()
+                .with_min_len(MIN_CHUNK)
+                .map(|v| v.length_squared())
+                .reduce(|| 0.0, f32::max)
+                .sqrt();
+        }
         Ok(())
     }
 
@@ -358,10 +354,10 @@ impl SphSolver {
     /// their kernel values, density and the factor α (Bender & Koschier 2017,
     /// eq. 11) in one pass ([`super::pairs::PairLists::build`]).
     pub(super) fn neighbourhood<K: Kernel>(&mut self, k: &K) {
-        self.sort_by_cell(5);
+        self.sort_by_cell(4);
         let n = self.x.len();
         let s = &mut *self;
-        s.counters.time(6, || {
+        s.counters.time(5, || {
             s.lists.build(
                 k,
                 &s.grid,

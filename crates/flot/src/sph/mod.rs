@@ -47,6 +47,17 @@ use rayon::prelude::*;
 use std::ops::Range;
 use verlet::{ListTerm, Record, StagedTerm, VerletList, field, pairs_in};
 
+/// What [`SphSolver::walls_and_checks`] integrates before its clamp and checks.
+#[derive(Debug, Clone, Copy)]
+enum Integrate {
+    /// Nothing: the positions are final.
+    Nothing,
+    /// x ← x + v·dt, the velocities final (DFSPH).
+    Positions(f32),
+    /// v ← v + a·dt, then x ← x + v·dt (WCSPH).
+    Both(f32),
+}
+
 const PHASES: &[&str] = &[
     "external forces + predict",
     "neighbours",
@@ -1044,7 +1055,7 @@ impl SphSolver {
             self.wall_pressure(&k);
             self.accelerations(&k, 4, self.params.artificial_viscosity);
         });
-        self.walls_and_checks(5, Some(dt))?;
+        self.walls_and_checks(5, Integrate::Both(dt))?;
         self.density_ready = continuity;
         self.time += advance;
         self.step += 1;
@@ -1556,15 +1567,22 @@ impl SphSolver {
         self.verlet.wall_accel = walls;
     }
 
-    /// Steps 6–7: with `integrate` = Some(dt), v ← v + a·dt, x ← x + v·dt
-    /// (symplectic Euler on the predicted forces; in this pass rather than one
-    /// of its own, which was 0.16 ms of a 10.5 ms two-thread step at 100k); then
+    /// Steps 6–7: the integration `integrate` asks for (WCSPH's v ← v + a·dt,
+    /// x ← x + v·dt, symplectic Euler on the predicted forces; DFSPH's
+    /// x ← x + v·dt), in this pass rather than one of its own (which was 0.16
+    /// ms of a 10.5 ms two-thread WCSPH step at 100k, and 7 µs of 2.4 ms for
+    /// DFSPH at 10k, one more wait for the threads); then
     /// the seed's damped clamp-and-reflect, which also guarantees that
     /// no particle ever leaves the domain (periodic in x: x wraps into [0, width)
     /// instead); then finiteness and runaway-density checks. With continuity
     /// density, also ρ ← ρ + (Dρ/Dt)·dt.
-    fn walls_and_checks(&mut self, phase: usize, integrate: Option<f32>) -> Result<(), SimError> {
-        let rate_dt = integrate.filter(|_| self.params.density_method == DensityMethod::Continuity);
+    fn walls_and_checks(&mut self, phase: usize, integrate: Integrate) -> Result<(), SimError> {
+        let rate_dt = match integrate {
+            Integrate::Both(dt) if self.params.density_method == DensityMethod::Continuity => {
+                Some(dt)
+            }
+            _ => None,
+        };
         // WCSPH's acceleration and density rate are its force pass's sums, read
         // where they are (copying them out was two more passes); DFSPH's (for
         // its step bound) are its non-pressure accelerations.
@@ -1590,16 +1608,20 @@ impl SphSolver {
                     .enumerate()
                     .with_min_len(MIN_CHUNK)
                     .for_each(|(i, (p, vi))| {
-                        if let Some(dt) = integrate {
-                            *vi += motion(i).0 * dt;
-                            *p += *vi * dt;
+                        match integrate {
+                            Integrate::Both(dt) => {
+                                *vi += motion(i).0 * dt;
+                                *p += *vi * dt;
+                            }
+                            Integrate::Positions(dt) => *p += *vi * dt,
+                            Integrate::Nothing => {}
                         }
                         *p = per.images.wrap(*p);
                     });
                 (
                     Vec2::new(f32::NEG_INFINITY, lo.y),
                     Vec2::new(f32::INFINITY, hi.y),
-                    None,
+                    Integrate::Nothing,
                 )
             }
             None => (lo, hi, integrate),
@@ -1632,10 +1654,14 @@ impl SphSolver {
                     let pair = |xp: [Vec2; 2], vp: [Vec2; 2], a: [Vec2; 2]| {
                         let mut xv = Half::from([xp[0].x, xp[0].y, xp[1].x, xp[1].y]);
                         let mut vv = Half::from([vp[0].x, vp[0].y, vp[1].x, vp[1].y]);
-                        if let Some(dt) = integrate {
-                            let av = Half::from([a[0].x, a[0].y, a[1].x, a[1].y]);
-                            vv += av * Half::splat(dt);
-                            xv += vv * Half::splat(dt);
+                        match integrate {
+                            Integrate::Both(dt) => {
+                                let av = Half::from([a[0].x, a[0].y, a[1].x, a[1].y]);
+                                vv += av * Half::splat(dt);
+                                xv += vv * Half::splat(dt);
+                            }
+                            Integrate::Positions(dt) => xv += vv * Half::splat(dt),
+                            Integrate::Nothing => {}
                         }
                         let finite = (xv.is_finite() & vv.is_finite()).to_bitmask();
                         let (below, above) = (xv.simd_lt(lo4), xv.simd_gt(hi4));

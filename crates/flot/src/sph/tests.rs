@@ -1335,14 +1335,14 @@ fn a_non_finite_particle_is_reported_by_its_index() {
                 t.v[i].y = f32::NAN;
             }
         }
-        match t.walls_and_checks(5, None) {
+        match t.walls_and_checks(5, Integrate::Nothing) {
             Err(SimError::NonFinite {
                 index, field: got, ..
             }) => assert_eq!((index, got), (want, field), "bad {bad:?}"),
             other => panic!("bad {bad:?}: {other:?}"),
         }
     }
-    s.walls_and_checks(5, None)
+    s.walls_and_checks(5, Integrate::Nothing)
         .expect("the untouched state passes");
 }
 

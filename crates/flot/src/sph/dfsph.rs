@@ -177,7 +177,6 @@ impl SphSolver {
         // for the next step.
         let full_step = dt >= 0.5 * free;
         let hydrostatic = self.hydrostatic_guess();
-        self.external_forces(dt);
         self.non_pressure(dt);
         // The hydrostatic guess is made anew each step: nothing to keep.
         let keep_warm = full_step && !hydrostatic;
@@ -377,7 +376,8 @@ impl SphSolver {
         self.dfsph_ready = true;
     }
 
-    /// Non-pressure accelerations, explicit on the velocities after gravity:
+    /// Gravity and the interaction forces, then the non-pressure
+    /// accelerations, explicit on the velocities after them:
     /// laminar viscosity (Morris et al. 1997, eq. 8),
     /// aᵢ = ν Σⱼ mⱼ (1/ρᵢ + 1/ρⱼ) (xᵢⱼ·∇Wᵢⱼ)/(r² + η²) vᵢⱼ, walls at rest with ρ₀,
     /// and XSPH smoothing (Monaghan 1989; 1992, eq. 4.3),
@@ -411,14 +411,21 @@ impl SphSolver {
         let inv_rho0 = 1.0 / self.params.rest_density;
         let n = self.x.len();
         let s = &mut *self;
+        let ahead = s.warm.next_for == Some(s.step)
+            && s.warm.next.len() == n
+            && s.warm.next_warm == (s.warm.density.len() == n)
+            && s.forces.is_empty();
+        // Gravity (and the interaction forces) first: in the pass over the
+        // particles itself when the sums are taken ahead (one pass less),
+        // otherwise before the pass over the pairs, which needs them.
+        let g = s.gravity_now();
+        if !ahead {
+            s.external_forces(dt);
+        }
         // Scaling by a power of two is exact: fraction·Σ w is the sum of
         // the scaled terms, bit for bit.
         let warm = (s.warm.density.len() == n).then_some(&s.warm.density);
         let fraction = s.warm.density_fraction;
-        let ahead = s.warm.next_for == Some(s.step)
-            && s.warm.next.len() == n
-            && s.warm.next_warm == warm.is_some()
-            && s.forces.is_empty();
         let (inv_rho, sums) = (&s.lanes.inv_rho, &s.lists.sums);
         // vᵢ and aᵢ from particle i's pair sums.
         let update = |i: usize, vi: Vec2, (visc, smooth, scaled): (Vec2, Vec2, Vec2)| {
@@ -445,7 +452,7 @@ impl SphSolver {
                     .with_min_len(MIN_CHUNK)
                     .for_each(|(i, (v, a))| {
                         let t = &next[i];
-                        (*v, *a) = update(i, *v, (t.visc, t.smooth, t.scaled));
+                        (*v, *a) = update(i, *v + g * dt, (t.visc, t.smooth, t.scaled));
                     });
                 return;
             }
@@ -592,32 +599,38 @@ impl SphSolver {
             // per particle and iteration was 7% of the density solve. ω
             // under-relaxes the update (see `SphParams::relaxation`).
             let gain = &mut s.scratch_f;
-            gain.clear();
-            gain.par_extend(
-                s.alpha
-                    .par_iter()
-                    .zip(s.density.par_iter())
-                    .with_min_len(MIN_CHUNK)
-                    .map(|(&a, &rho)| relaxation * a / (dt * dt * rho)),
-            );
-            let gain = &*gain;
+            gain.resize(n, 0.0);
+            let gain_of = |a: f32, rho: f32| relaxation * a / (dt * dt * rho);
+            let (alpha, pressure) = (&s.alpha, &mut s.pressure);
             if has_warm && matches!(target, Target::Density(_)) {
                 // The density solve's, every particle (a sweep to pick the
                 // compressed ones first cost more than it saved: dam break,
                 // 10k, 3.7 -> 3.4 ms per step in the solve), was applied
                 // with the viscosity (`non_pressure`): p = κρ² and the κ/ρ
-                // applied, from it.
-                s.pressure
-                    .par_iter_mut()
-                    .zip(applied.par_iter_mut())
-                    .zip(warm.par_iter().zip(density.par_iter()))
+                // applied, from it, in the gains' pass.
+                gain.par_iter_mut()
+                    .zip(pressure.par_iter_mut().zip(applied.par_iter_mut()))
+                    .zip(
+                        alpha
+                            .par_iter()
+                            .zip(density.par_iter())
+                            .zip(warm.par_iter()),
+                    )
                     .with_min_len(MIN_CHUNK)
-                    .for_each(|((p, a), (&w, &rho))| {
+                    .for_each(|((g, (p, a)), ((&al, &rho), &w))| {
+                        *g = gain_of(al, rho);
                         let k = fraction * w;
                         *p += k * rho * rho;
                         *a += k;
                     });
-            } else if has_warm {
+            } else {
+                gain.par_iter_mut()
+                    .zip(alpha.par_iter().zip(density.par_iter()))
+                    .with_min_len(MIN_CHUNK)
+                    .for_each(|(g, (&al, &rho))| *g = gain_of(al, rho));
+            }
+            let gain = &*gain;
+            if has_warm && matches!(target, Target::Divergence) {
                 // The divergence solve's, those its sweep found diverging.
                 // p += κρ² (κ/ρ given) and the κ/ρ applied, along.
                 kappa

@@ -149,17 +149,36 @@ impl CellGrid {
         let ncell = self.nx * self.ny;
         self.cell_start.clear();
         self.cell_start.resize(ncell + 1, 0);
-        // Cell of each particle in parallel (the float work), then the counts.
+        // The cell of each particle (in parallel for many particles: the
+        // float work), and the counts.
         let mut cell_of = std::mem::take(&mut self.cell_of);
+        let mut counts = std::mem::take(&mut self.cell_start);
         cell_of.clear();
-        cell_of.par_extend(positions.par_iter().with_min_len(MIN_CHUNK).map(|&p| {
+        let cell = |p: Vec2| {
             let (cx, cy) = self.coords(p);
             (cy * self.nx + cx) as u32
-        }));
-        self.cell_of = cell_of;
-        for &c in &self.cell_of {
-            self.cell_start[c as usize + 1] += 1;
+        };
+        if positions.len() < PARALLEL_CELLS {
+            // One loop: in parallel, at 10k particles, the cells took 26 µs
+            // on two threads and the counts 8 after them.
+            cell_of.extend(positions.iter().map(|&p| {
+                let c = cell(p);
+                counts[c as usize + 1] += 1;
+                c
+            }));
+        } else {
+            cell_of.par_extend(
+                positions
+                    .par_iter()
+                    .with_min_len(MIN_CHUNK)
+                    .map(|&p| cell(p)),
+            );
+            for &c in &cell_of {
+                counts[c as usize + 1] += 1;
+            }
         }
+        self.cell_of = cell_of;
+        self.cell_start = counts;
         // The count of cell c sits at c + 1; replace it by the start of cell
         // c (exclusive prefix sum, the running total in a register: summing in
         // place chained every cell through a store and a reload, 1.3 ms of a
@@ -412,6 +431,9 @@ pub fn gather<T: Copy + Default + Send + Sync>(src: &[T], order: &[u32], dst: &m
             .for_each(|(d, o)| copy(d, o));
     }
 }
+
+/// Particles from which the counting sort finds their cells in parallel.
+const PARALLEL_CELLS: usize = 1 << 15;
 
 /// Elements from which [`gather`] splits its work.
 pub const PARALLEL_GATHER: usize = 1 << 15;
@@ -721,20 +743,29 @@ mod tests {
 
     #[test]
     fn sort_is_stable_permutation() {
-        let pts: Vec<Vec2> = (0..500)
-            .map(|i| Vec2::new((i * 37 % 101) as f32 / 50.0, (i * 11 % 43) as f32 / 30.0))
-            .collect();
-        let mut g = CellGrid::new(Vec2::ZERO, Vec2::new(2.0, 1.5), 0.2);
-        let mut order = Vec::new();
-        g.sort(&pts, &mut order);
-        let mut seen = order.clone();
-        seen.sort();
-        assert_eq!(seen, (0..500).collect::<Vec<u32>>());
-        // Within one cell, original order is kept.
-        for w in order.windows(2) {
-            let (a, b) = (w[0] as usize, w[1] as usize);
-            if g.coords(pts[a]) == g.coords(pts[b]) {
-                assert!(a < b);
+        // Below and above the count from which the cells are found in parallel.
+        for n in [500, PARALLEL_CELLS + 500] {
+            let pts: Vec<Vec2> = (0..n)
+                .map(|i| Vec2::new((i * 37 % 101) as f32 / 50.0, (i * 11 % 43) as f32 / 30.0))
+                .collect();
+            let mut g = CellGrid::new(Vec2::ZERO, Vec2::new(2.0, 1.5), 0.2);
+            let mut order = Vec::new();
+            g.sort(&pts, &mut order);
+            // The stable sort by row-major cell, and the cells' starts.
+            let cell = |p: Vec2| {
+                let (cx, cy) = g.coords(p);
+                cy * g.dims().0 + cx
+            };
+            let mut want: Vec<u32> = (0..n as u32).collect();
+            want.sort_by_key(|&i| cell(pts[i as usize]));
+            assert_eq!(order, want, "{n} points");
+            let starts = g.cell_starts();
+            for (k, &i) in order.iter().enumerate() {
+                let c = cell(pts[i as usize]);
+                assert!(
+                    (starts[c]..starts[c + 1]).contains(&(k as u32)),
+                    "{n} points"
+                );
             }
         }
     }

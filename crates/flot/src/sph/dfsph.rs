@@ -361,17 +361,12 @@ impl SphSolver {
                 k,
                 &s.grid,
                 &s.boundary,
-                &s.lanes,
+                &mut s.lanes,
                 &mut s.density,
                 &mut s.alpha,
             );
             s.fluid_pairs = s.lists.fluid_pairs / 2;
             s.pairs = s.lists.fluid_pairs + n as u64 + s.lists.wall_pairs;
-            s.lanes.inv_rho[..n]
-                .par_iter_mut()
-                .zip(s.density.par_iter())
-                .with_min_len(MIN_CHUNK)
-                .for_each(|(ir, &rho)| *ir = 1.0 / rho);
         });
         self.dfsph_ready = true;
     }

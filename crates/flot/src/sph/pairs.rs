@@ -173,21 +173,25 @@ pub(super) struct PairLists {
 }
 
 impl PairLists {
-    /// Rebuilds the lists of the sorted particles in `fl` (positions and masses)
+    /// Rebuilds the lists of the sorted particles in `lanes` (positions and masses)
     /// through `grid`, and the per-particle sums (walls through `bnd`), for kernel
     /// `k`. Also writes, per particle, the summation density ρᵢ = mᵢW(0) + Σⱼ mⱼWᵢⱼ + Σ_b m_bW_ib (Akinci et al. 2012,
     /// eq. 5) and the DFSPH factor αᵢ = ρᵢ / (|Σⱼ mⱼ∇Wᵢⱼ + Σ_b m_b∇W_ib|² +
-    /// Σⱼ |mⱼ∇Wᵢⱼ|²) (Bender & Koschier 2017, eq. 11; 0 with no gradient).
+    /// Σⱼ |mⱼ∇Wᵢⱼ|²) (Bender & Koschier 2017, eq. 11; 0 with no gradient),
+    /// and 1/ρᵢ into `lanes.inv_rho` (here rather than in a pass of its own).
     pub fn build<K: Kernel>(
         &mut self,
         k: &K,
         grid: &CellGrid,
         bnd: &Boundary,
-        fl: &Lanes,
+        lanes: &mut Lanes,
         density: &mut Vec<f32>,
         alpha: &mut Vec<f32>,
     ) {
+        let mut inv_rho = std::mem::take(&mut lanes.inv_rho);
+        let fl = &*lanes;
         let n = fl.x.len() - LANES;
+        inv_rho.resize(n + LANES, 0.0);
         let nblocks = n.div_ceil(BLOCK);
         self.blocks.resize_with(nblocks, Block::default);
         for (b, block) in self.blocks.iter_mut().enumerate() {
@@ -238,15 +242,16 @@ impl PairLists {
             .zip(density.par_chunks_mut(BLOCK))
             .zip(alpha.par_chunks_mut(BLOCK))
             .zip(self.sums.par_chunks_mut(BLOCK))
-            .for_each(|(((block, density), alpha), sums)| {
+            .zip(inv_rho[..n].par_chunks_mut(BLOCK))
+            .for_each(|((((block, density), alpha), sums), inv_rho)| {
                 // The lists only grow (to the largest this block has held):
                 // `start` says how much of them is this build's.
                 block.start.clear();
                 block.start.push(0);
                 let mut start = 0;
                 let mut wall_hits = 0u64;
-                let out = density.iter_mut().zip(alpha.iter_mut());
-                for (k, ((rho, a), ws)) in out.zip(sums.iter_mut()).enumerate() {
+                let out = density.iter_mut().zip(alpha.iter_mut()).zip(inv_rho);
+                for (k, (((rho, a), ir), ws)) in out.zip(sums.iter_mut()).enumerate() {
                     let i = block.first + k;
                     let xi = Vec2::new(fl.x[i], fl.y[i]);
                     let ranges = grid.neighbour_ranges(xi);
@@ -374,12 +379,14 @@ impl PairLists {
                         0.0
                     };
                     *rho = density;
+                    *ir = 1.0 / density;
                 }
                 block.wall_pairs = wall_hits;
             });
         self.fluid_pairs = self.blocks.iter().map(Block::pairs_total).sum();
         self.wall_pairs = self.blocks.iter().map(|b| b.wall_pairs).sum();
         self.uniform_mass = uniform;
+        lanes.inv_rho = inv_rho;
     }
 
     /// `out[i] = f(i, pairs of i, sums of i)` for every particle, in parallel.

@@ -158,7 +158,7 @@ impl CellGrid {
             let (cx, cy) = self.coords(p);
             (cy * self.nx + cx) as u32
         };
-        if positions.len() < PARALLEL_CELLS {
+        if positions.len() < PARALLEL_FROM {
             // One loop: in parallel, at 10k particles, the cells took 26 µs
             // on two threads and the counts 8 after them.
             cell_of.extend(positions.iter().map(|&p| {
@@ -414,7 +414,7 @@ pub fn wrap_x(p: Vec2, width: f32) -> Vec2 {
 }
 
 /// Gathers `src` through `order` into `dst` (`dst[k] = src[order[k]]`), in
-/// parallel chunks from [`PARALLEL_GATHER`] elements on; below, serially (at
+/// parallel chunks from [`PARALLEL_FROM`] elements on; below, serially (at
 /// 10k particles a parallel gather took longer on two threads than on one).
 pub fn gather<T: Copy + Default + Send + Sync>(src: &[T], order: &[u32], dst: &mut Vec<T>) {
     let copy = |d: &mut [T], o: &[u32]| {
@@ -423,7 +423,7 @@ pub fn gather<T: Copy + Default + Send + Sync>(src: &[T], order: &[u32], dst: &m
         }
     };
     dst.resize(order.len(), T::default());
-    if order.len() < PARALLEL_GATHER {
+    if order.len() < PARALLEL_FROM {
         copy(dst, order);
     } else {
         dst.par_chunks_mut(MIN_CHUNK)
@@ -432,11 +432,9 @@ pub fn gather<T: Copy + Default + Send + Sync>(src: &[T], order: &[u32], dst: &m
     }
 }
 
-/// Particles from which the counting sort finds their cells in parallel.
-const PARALLEL_CELLS: usize = 1 << 15;
-
-/// Elements from which [`gather`] splits its work.
-pub const PARALLEL_GATHER: usize = 1 << 15;
+/// Particles from which the counting sort finds their cells, and [`gather`]
+/// copies, in parallel: below, the tasks cost more than they save.
+const PARALLEL_FROM: usize = 1 << 15;
 
 #[cfg(test)]
 mod tests {
@@ -742,9 +740,24 @@ mod tests {
     }
 
     #[test]
+    fn gather_copies_through_the_order_serially_and_in_parallel() {
+        for n in [500, PARALLEL_FROM + 500] {
+            let src: Vec<u32> = (0..n as u32)
+                .map(|i| i.wrapping_mul(2_654_435_761))
+                .collect();
+            // A permutation with long and short jumps.
+            let order: Vec<u32> = (0..n as u32).map(|k| (k * 7919) % n as u32).collect();
+            let mut dst = vec![0; 3];
+            gather(&src, &order, &mut dst);
+            let want: Vec<u32> = order.iter().map(|&i| src[i as usize]).collect();
+            assert_eq!(dst, want, "{n} elements");
+        }
+    }
+
+    #[test]
     fn sort_is_stable_permutation() {
         // Below and above the count from which the cells are found in parallel.
-        for n in [500, PARALLEL_CELLS + 500] {
+        for n in [500, PARALLEL_FROM + 500] {
             let pts: Vec<Vec2> = (0..n)
                 .map(|i| Vec2::new((i * 37 % 101) as f32 / 50.0, (i * 11 % 43) as f32 / 30.0))
                 .collect();

@@ -35,8 +35,8 @@ use crate::diagnostics::{Diagnostics, density_errors, energies};
 use crate::error::{SceneError, SimError};
 use crate::kernels::{CubicSpline, Kernel, KernelKind, Spiky, WendlandC2};
 use crate::lanes::{
-    Half, LANES, Lane, Lanes, Pack, fill_lanes, for_each_chunk, gather_half, lane, low, recip,
-    rsqrt, total, widen,
+    Half, Lane, Lanes, Pack, fill_lanes, for_each_chunk, gather_half, lane, low, recip, rsqrt,
+    total, widen,
 };
 use crate::neighbours::{Band, CellGrid, PeriodicImages, gather, wrap_x};
 use crate::scene::{Domain, Scene, SolverConfig};
@@ -1198,8 +1198,8 @@ impl SphSolver {
             // What was made ahead for the next step was made for the old order.
             s.warm.forget_ahead();
             // The reorderings in two tasks, the vectors' and the scalars', each
-            // a serial run of gathers: a parallel gather each was 61 µs of a
-            // 2.4 ms two-thread DFSPH step at 10k particles, 42 µs on one
+            // a serial run of gathers: a parallel gather each was 59–64 µs of
+            // a 2.4 ms two-thread DFSPH step at 10k particles, 38–43 µs on one
             // thread. DFSPH's lanes (positions and masses) are filled in the
             // same tasks; WCSPH's also take the velocities, after.
             let lanes = &mut s.lanes;
@@ -1253,13 +1253,11 @@ impl SphSolver {
             rayon::join(vectors, scalars);
             if dfsph {
                 // DFSPH reads no velocity lanes: empty, so that a read would
-                // fail, not take stale values.
+                // fail, not take stale values. Its 1/ρ is the list build's.
                 let l = &mut s.lanes;
                 l.vx.clear();
                 l.vy.clear();
                 l.p_over_rho2.clear();
-                l.inv_rho.clear();
-                l.inv_rho.resize(s.x.len() + LANES, 0.0);
             } else {
                 s.lanes.load(&s.x_pred, &s.v, &s.mass);
             }

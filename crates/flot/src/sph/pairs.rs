@@ -192,6 +192,7 @@ impl PairLists {
         let fl = &*lanes;
         let n = fl.x.len() - LANES;
         inv_rho.resize(n + LANES, 0.0);
+        inv_rho[n..].fill(0.0);
         let nblocks = n.div_ceil(BLOCK);
         self.blocks.resize_with(nblocks, Block::default);
         for (b, block) in self.blocks.iter_mut().enumerate() {

@@ -44,7 +44,7 @@
 //! Courant number 0.3, 3.5 iterations a step instead of 5.4 (Jacobi, ω = 0.5),
 //! at the same tolerances.
 
-use super::pairs::{Pairs, Sums, gather_dot, gather_scale, viscous_sums};
+use super::pairs::{Pairs, Sums, gather_dot, gather_scale, scatter, viscous_sums};
 use super::{Integrate, MIN_CHUNK, SphSolver};
 use crate::error::SimError;
 use crate::kernels::{CubicSpline, Kernel, KernelKind, Spiky, WendlandC2};
@@ -670,17 +670,11 @@ impl SphSolver {
                         if q != 0.0 {
                             let c = q * dt;
                             v[i - off] -= ws.grad_total * c;
-                            let pairs = p.j.iter().zip(p.g.chunks_exact(2));
                             if uniform {
-                                for (&j, g) in pairs {
-                                    v[j as usize - off] += Vec2::new(g[0], g[1]) * c;
-                                }
+                                scatter(&p, v, off, |_| c);
                             } else {
                                 let ci = c * mass[i];
-                                for (&j, g) in pairs {
-                                    let cj = ci / mass[j as usize];
-                                    v[j as usize - off] += Vec2::new(g[0], g[1]) * cj;
-                                }
+                                scatter(&p, v, off, |j| ci / mass[j]);
                             }
                         }
                         ([q * density[i] * density[i], q], e as f64)

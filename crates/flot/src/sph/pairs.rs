@@ -47,7 +47,13 @@ static COMPACT: [([u32; LANES], u32); 1 << LANES] = {
     t
 };
 
-/// The neighbours of one particle and their pair values, index-aligned.
+/// Pairs of a particle's list: padded to a multiple of this with pairs of
+/// zero values (W = ∇W = f = 0, j = i), so that the sweeps'
+/// loops over four pairs at a time have no remainder to run.
+pub(super) const PAIR_PAD: usize = 4;
+
+/// The neighbours of one particle and their pair values, index-aligned,
+/// [`PAIR_PAD`]-padded: a padding pair adds nothing to any sum.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Pairs<'a> {
     /// Sorted index j of each neighbour.
@@ -65,6 +71,8 @@ pub(super) struct Pairs<'a> {
 #[derive(Debug, Clone, Default)]
 struct Block {
     first: usize,
+    /// Fluid pairs of the block's particles, padding left out.
+    fluid_pairs: u64,
     /// Fluid–wall pairs of the block's particles.
     wall_pairs: u64,
     /// `start[k]..start[k + 1]` index the pairs of particle `first + k`.
@@ -114,16 +122,6 @@ impl Block {
             self.f.resize(len, 0.0);
             self.g.resize(2 * len, 0.0);
         }
-    }
-
-    /// Pairs in this build's lists.
-    fn pairs_total(&self) -> u64 {
-        u64::from(
-            *self
-                .start
-                .last()
-                .expect("a built block has its first start"),
-        )
     }
 
     #[inline(always)]
@@ -250,7 +248,7 @@ impl PairLists {
                 block.start.clear();
                 block.start.push(0);
                 let mut start = 0;
-                let mut wall_hits = 0u64;
+                let (mut fluid_hits, mut wall_hits) = (0u64, 0u64);
                 let out = density.iter_mut().zip(alpha.iter_mut()).zip(inv_rho);
                 for (k, (((rho, a), ir), ws)) in out.zip(sums.iter_mut()).enumerate() {
                     let i = block.first + k;
@@ -290,6 +288,8 @@ impl PairLists {
                             at += count as usize;
                         });
                     }
+                    // The padding pairs' j: i itself (always in a sweep's view).
+                    oj[at..at + PAIR_PAD].copy_from_slice(&[i as u32; PAIR_PAD]);
                     // The offsets and masses of the neighbours, gathered into
                     // the scratch (the masses only when they differ); the
                     // last pack's padding lanes get no mass, so no value.
@@ -343,7 +343,9 @@ impl PairLists {
                             g2[4..].copy_from_slice(&x.unpack_hi(y).to_array());
                         }
                     }
-                    start += at;
+                    // The lanes past `at` hold zeros (no mass).
+                    fluid_hits += at as u64;
+                    start += at.next_multiple_of(PAIR_PAD);
                     let (sx, sy, sq, sw) = (total(sx), total(sy), total(sq), total(sw));
                     block.start.push(start as u32);
                     let (mut bx, mut by, mut bw, mut bf) =
@@ -382,9 +384,10 @@ impl PairLists {
                     *rho = density;
                     *ir = 1.0 / density;
                 }
+                block.fluid_pairs = fluid_hits;
                 block.wall_pairs = wall_hits;
             });
-        self.fluid_pairs = self.blocks.iter().map(Block::pairs_total).sum();
+        self.fluid_pairs = self.blocks.iter().map(|b| b.fluid_pairs).sum();
         self.wall_pairs = self.blocks.iter().map(|b| b.wall_pairs).sum();
         self.uniform_mass = uniform;
         lanes.inv_rho = inv_rho;
@@ -509,9 +512,8 @@ type Quad = wide::f32x4;
 /// at the end: deterministic. Against one scalar multiply-add per pair and
 /// component, the density solve went from 3.95 to 3.8 ms per step (10k dam break).
 #[inline(always)]
-fn gather_quads(p: &Pairs<'_>, term: impl Fn(usize) -> [f32; 2]) -> (Quad, Quad, [f32; 2]) {
-    let (j4, g8) = (p.j.chunks_exact(4), p.g.chunks_exact(8));
-    let (jr, gr) = (j4.remainder(), g8.remainder());
+fn gather_quads(p: &Pairs<'_>, term: impl Fn(usize) -> [f32; 2]) -> (Quad, Quad) {
+    let (j4, g8) = quads(p);
     let (mut lo, mut hi) = (Quad::ZERO, Quad::ZERO);
     // Two pairs' terms as one vector through their 64-bit halves: built
     // from four f32 lanes, LLVM sometimes inserted them one by one (2.6 times
@@ -521,49 +523,63 @@ fn gather_quads(p: &Pairs<'_>, term: impl Fn(usize) -> [f32; 2]) -> (Quad, Quad,
         let half = |h: [f32; 2]| wide::bytemuck::cast::<[f32; 2], u64>(h);
         wide::bytemuck::cast([half(x), half(y)])
     };
-    for (j, g) in j4.zip(g8) {
-        let [a, b, c, d] = [0, 1, 2, 3].map(|l| term(j[l] as usize));
+    for (j, g) in j4.iter().zip(g8) {
+        let [a, b, c, d] = j.map(|j| term(j as usize));
         lo += Quad::from([g[0], g[1], g[2], g[3]]) * quad(a, b);
         hi += Quad::from([g[4], g[5], g[6], g[7]]) * quad(c, d);
     }
-    let mut rest = [0.0f32; 2];
-    for (&j, g) in jr.iter().zip(gr.chunks_exact(2)) {
-        let t = term(j as usize);
-        rest[0] += g[0] * t[0];
-        rest[1] += g[1] * t[1];
-    }
-    (lo, hi, rest)
+    (lo, hi)
+}
+
+/// The pairs' indices and gradients, four pairs at a time: the lists are
+/// [`PAIR_PAD`]-padded, so nothing is left over.
+#[inline(always)]
+fn quads<'a>(p: &Pairs<'a>) -> (&'a [[u32; PAIR_PAD]], &'a [[f32; 2 * PAIR_PAD]]) {
+    let (j4, jr) = p.j.as_chunks();
+    let (g8, gr) = p.g.as_chunks();
+    debug_assert!(jr.is_empty() && gr.is_empty(), "pairs padded to four");
+    (j4, g8)
 }
 
 /// Σₖ mⱼ∇Wᵢⱼ·a[jₖ] over the pairs `p`, a[j] at `a[j − off]`.
 #[inline(always)]
 pub(super) fn gather_dot(p: &Pairs<'_>, a: &[Vec2], off: usize) -> f32 {
-    let (lo, hi, rest) = gather_quads(p, |j| a[j - off].to_array());
-    dot_total(lo, hi, rest)
+    let (lo, hi) = gather_quads(p, |j| a[j - off].to_array());
+    dot_total(lo, hi)
 }
 
 /// The total of [`gather_quads`]' partial sums of a dot product, in a fixed order.
 #[inline(always)]
-fn dot_total(lo: Quad, hi: Quad, rest: [f32; 2]) -> f32 {
+fn dot_total(lo: Quad, hi: Quad) -> f32 {
     let (l, h) = (lo.to_array(), hi.to_array());
-    ((l[0] + l[2]) + (h[0] + h[2])) + ((l[1] + l[3]) + (h[1] + h[3])) + (rest[0] + rest[1])
+    ((l[0] + l[2]) + (h[0] + h[2])) + ((l[1] + l[3]) + (h[1] + h[3]))
+}
+
+/// v[jₖ − off] += c(jₖ)·mⱼ∇Wᵢⱼ for the pairs `p`, four pairs a loop (a padding
+/// pair adds zero to particle i).
+#[inline(always)]
+pub(super) fn scatter(p: &Pairs<'_>, v: &mut [Vec2], off: usize, c: impl Fn(usize) -> f32) {
+    let (j4, g8) = quads(p);
+    for (j, g) in j4.iter().zip(g8) {
+        for (l, &j) in j.iter().enumerate() {
+            let j = j as usize;
+            v[j - off] += Vec2::new(g[2 * l], g[2 * l + 1]) * c(j);
+        }
+    }
 }
 
 /// Σₖ mⱼ∇Wᵢⱼ·s[jₖ] over the pairs `p`, a vector.
 #[inline(always)]
 pub(super) fn gather_scale(p: &Pairs<'_>, s: &[f32]) -> Vec2 {
-    let (lo, hi, rest) = gather_quads(p, |j| [s[j], s[j]]);
-    vector_total(lo, hi, rest)
+    let (lo, hi) = gather_quads(p, |j| [s[j], s[j]]);
+    vector_total(lo, hi)
 }
 
 /// The x and y totals of [`gather_quads`]' partial sums, in a fixed order.
 #[inline(always)]
-fn vector_total(lo: Quad, hi: Quad, rest: [f32; 2]) -> Vec2 {
+fn vector_total(lo: Quad, hi: Quad) -> Vec2 {
     let (l, h) = (lo.to_array(), hi.to_array());
-    Vec2::new(
-        (l[0] + l[2]) + (h[0] + h[2]) + rest[0],
-        (l[1] + l[3]) + (h[1] + h[3]) + rest[1],
-    )
+    Vec2::new((l[0] + l[2]) + (h[0] + h[2]), (l[1] + l[3]) + (h[1] + h[3]))
 }
 
 /// Σⱼ fₖ(1/ρᵢ + 1/ρⱼ)(vᵢ − vⱼ) and Σⱼ wₖ(1/ρᵢ + 1/ρⱼ)(vᵢ − vⱼ) over the pairs
@@ -584,18 +600,10 @@ pub(super) fn viscous_sums<const WARM: bool, const DOT: bool>(
     inv_rho: &[f32],
     s: &[f32],
 ) -> (Vec2, Vec2, Vec2, f32) {
-    let (j4, f4, w4, g8) = (
-        p.j.chunks_exact(4),
-        p.f.chunks_exact(4),
-        p.w.chunks_exact(4),
-        p.g.chunks_exact(8),
-    );
-    let (jr, fr, wr, gr) = (
-        j4.remainder(),
-        f4.remainder(),
-        w4.remainder(),
-        g8.remainder(),
-    );
+    let (j4, g8) = quads(p);
+    let (f4, fr) = p.f.as_chunks::<PAIR_PAD>();
+    let (w4, wr) = p.w.as_chunks::<PAIR_PAD>();
+    debug_assert!(fr.is_empty() && wr.is_empty(), "pairs padded to four");
     // One length for the three fields: one bounds check per neighbour
     // instead of three.
     let n = v.len();
@@ -605,13 +613,10 @@ pub(super) fn viscous_sums<const WARM: bool, const DOT: bool>(
     let iri4 = Quad::splat(iri);
     let [mut visc, mut smooth, mut lo_s, mut hi_s] = [Quad::ZERO; 4];
     let (mut lo_d, mut hi_d) = (Quad::ZERO, Quad::ZERO);
-    for (((j, f), w), g) in j4.zip(f4).zip(w4).zip(g8) {
-        let [a, b, c, d] = [0, 1, 2, 3].map(|l| j[l] as usize);
+    for (((j, f), w), g) in j4.iter().zip(f4).zip(w4).zip(g8) {
+        let [a, b, c, d] = j.map(|j| j as usize);
         let ir = iri4 + Quad::from([inv_rho[a], inv_rho[b], inv_rho[c], inv_rho[d]]);
-        let (f, w) = (
-            Quad::from([f[0], f[1], f[2], f[3]]),
-            Quad::from([w[0], w[1], w[2], w[3]]),
-        );
+        let (f, w) = (Quad::from(*f), Quad::from(*w));
         let (cf, cw) = (f * ir, w * ir);
         let (vab, vcd) = (
             Quad::from([v[a].x, v[a].y, v[b].x, v[b].y]),
@@ -633,28 +638,16 @@ pub(super) fn viscous_sums<const WARM: bool, const DOT: bool>(
             hi_d += g_hi * vcd;
         }
     }
-    let (mut rv, mut rs, mut rest, mut rest_d) = (Vec2::ZERO, Vec2::ZERO, [0.0f32; 2], [0.0f32; 2]);
-    for (((&j, &f), &w), g) in jr.iter().zip(fr).zip(wr).zip(gr.chunks_exact(2)) {
-        let (vj, irs) = (v[j as usize], iri + inv_rho[j as usize]);
-        let dv = vi - vj;
-        rv += dv * (f * irs);
-        rs += dv * (w * irs);
-        if WARM {
-            rest[0] += g[0] * s[j as usize];
-            rest[1] += g[1] * s[j as usize];
-        }
-        if DOT {
-            rest_d[0] += g[0] * vj.x;
-            rest_d[1] += g[1] * vj.y;
-        }
-    }
     let pair = |q: Quad| {
         let a = q.to_array();
         Vec2::new(a[0] + a[2], a[1] + a[3])
     };
-    let scaled = vector_total(lo_s, hi_s, rest);
-    let dot = dot_total(lo_d, hi_d, rest_d);
-    (pair(visc) + rv, pair(smooth) + rs, scaled, dot)
+    (
+        pair(visc),
+        pair(smooth),
+        vector_total(lo_s, hi_s),
+        dot_total(lo_d, hi_d),
+    )
 }
 
 /// The offsets xᵢ − xⱼ (x and y) of the neighbours `js` of a particle at
@@ -715,7 +708,8 @@ mod tests {
         assert_eq!(lane_in_chunk(base - 1, base), -1.0);
     }
 
-    /// Every list length (each remainder of the four-pair steps), against f64 sums.
+    /// Every list length, padded as the build pads it (zero-valued pairs up to
+    /// a multiple of four), against f64 sums over the real pairs.
     #[test]
     fn sweeps_sum_every_pair_once() {
         let n = 40;
@@ -723,13 +717,24 @@ mod tests {
             .map(|k| Vec2::new((k as f32 * 0.37).sin(), (k as f32 * 0.11).cos()))
             .collect();
         let s: Vec<f32> = (0..n).map(|k| 1.0 + (k as f32 * 0.7).sin()).collect();
-        for len in 0..=13 {
+        for len in 0..=13usize {
             let j: Vec<u32> = (0..len).map(|k| ((k * 7 + 3) % n) as u32).collect();
             let g: Vec<f32> = (0..2 * len)
                 .map(|k| 0.5 - (k as f32 * 0.29).cos())
                 .collect();
             let w: Vec<f32> = (0..len).map(|k| 0.2 + (k as f32 * 0.53).sin()).collect();
             let f: Vec<f32> = (0..len).map(|k| 1.3 - (k as f32 * 0.17).cos()).collect();
+            // The padding points at a neighbour that is there: its values, not
+            // its j, must make it add nothing.
+            let padded = len.next_multiple_of(PAIR_PAD);
+            let pad = |v: &Vec<f32>, per: usize| {
+                let mut v = v.clone();
+                v.resize(per * padded, 0.0);
+                v
+            };
+            let (g, w, f) = (pad(&g, 2), pad(&w, 1), pad(&f, 1));
+            let mut j = j;
+            j.resize(padded, 5);
             let p = Pairs {
                 j: &j,
                 g: &g,

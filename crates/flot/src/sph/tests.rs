@@ -590,10 +590,19 @@ fn dfsph_lists_match_brute_force() {
         })
     };
     let mut listed = vec![Vec::new(); n];
-    s.lists.map(&mut listed, |_, p, _| {
-        (0..p.j.len())
+    s.lists.map(&mut listed, |i, p, _| {
+        let all: Vec<_> = (0..p.j.len())
             .map(|q| (p.j[q], [p.w[q], p.g[2 * q], p.g[2 * q + 1], p.f[q]]))
-            .collect::<Vec<_>>()
+            .collect();
+        // The padding (W = 0: a real pair, closer than h, has W > 0) is
+        // zeros, at i itself, and fewer than four pairs up to a multiple of four.
+        let (real, pad): (Vec<_>, Vec<_>) = all.into_iter().partition(|e| e.1[0] != 0.0);
+        assert_eq!(p.j.len() % 4, 0, "particle {i}: a list of {}", p.j.len());
+        assert!(pad.len() < 4, "particle {i}: {} padding pairs", pad.len());
+        for e in &pad {
+            assert_eq!(*e, (i as u32, [0.0; 4]), "particle {i}: padding");
+        }
+        real
     });
     let mut most = 0;
     for i in 0..n {

@@ -348,11 +348,13 @@ impl PairLists {
                     start += at.next_multiple_of(PAIR_PAD);
                     let (sx, sy, sq, sw) = (total(sx), total(sy), total(sq), total(sw));
                     block.start.push(start as u32);
-                    let (mut bx, mut by, mut bw, mut bf) =
-                        (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
                     // `if let`, not `flatten`: the flattened iterator moved the
                     // five ranges through the stack for every particle.
-                    if let Some(ranges) = bnd.ranges_near(xi) {
+                    let (wall_grad, into_walls, wall_w, wall_f) = if let Some(ranges) =
+                        bnd.ranges_near(xi)
+                    {
+                        let (mut bx, mut by, mut bw, mut bf) =
+                            (Pack::ZERO, Pack::ZERO, Pack::ZERO, Pack::ZERO);
                         for r in ranges {
                             for_each_chunk(r, |base, valid| {
                                 let Some((ok, (w, gx, gy, f))) = wall_chunk(xi, base, valid) else {
@@ -365,13 +367,18 @@ impl PairLists {
                                 wall_hits += ok.to_bitmask().count_ones() as u64;
                             });
                         }
-                    }
-                    let wall_grad = Vec2::new(total(bx), total(by));
+                        let g = Vec2::new(total(bx), total(by));
+                        (g, g.normalize_or_zero(), total(bw), total(bf))
+                    } else {
+                        // No wall within reach: no sums, and no square root and
+                        // division for a direction (3.5% of the build's time).
+                        (Vec2::ZERO, Vec2::ZERO, 0.0, 0.0)
+                    };
                     *ws = Sums {
                         grad_total: wall_grad + Vec2::new(sx, sy),
-                        into_walls: wall_grad.normalize_or_zero(),
-                        w: total(bw),
-                        f: total(bf),
+                        into_walls,
+                        w: wall_w,
+                        f: wall_f,
                     };
                     let density = fl.m[i] * w0 + sw + ws.w;
                     let denom = ws.grad_total.length_squared() + sq;

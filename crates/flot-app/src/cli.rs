@@ -40,6 +40,10 @@ enum Command {
         /// of its own, so fewer than the cores leaves it one.
         #[arg(long)]
         threads: Option<usize>,
+        /// Draw at most FPS frames per second (5 ..= 240; kept as the Display
+        /// panel's frame cap). Without a GPU, drawing takes CPU from the solver.
+        #[arg(long, value_name = "FPS")]
+        frame_cap: Option<u32>,
     },
     /// Run a scene headless and write CSV output.
     Run(RunArgs),
@@ -148,13 +152,22 @@ fn pool_builder(threads: Option<usize>) -> Result<rayon::ThreadPoolBuilder> {
 /// Executes the parsed command line.
 pub fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
-        None => crate::gui::run_app(None, false),
+        None => crate::gui::run_app(None, crate::gui::Launch::default()),
         Some(Command::Open {
             scene,
             set,
             paused,
             threads,
+            frame_cap,
         }) => {
+            let range = crate::gui::app::FRAME_CAP;
+            if let Some(fps) = frame_cap.filter(|f| !range.contains(f)) {
+                bail!(
+                    "--frame-cap {fps}: allowed {} ..= {} frames per second",
+                    range.start(),
+                    range.end()
+                );
+            }
             let scene = (load_scene(&scene, &set)?, scene);
             // The window's stepping thread uses the global pool.
             if threads.is_some() {
@@ -162,7 +175,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
                     .build_global()
                     .context("cannot start the thread pool")?;
             }
-            crate::gui::run_app(Some(scene), paused)
+            crate::gui::run_app(Some(scene), crate::gui::Launch { paused, frame_cap })
         }
         Some(Command::Scenes) => {
             for (name, desc) in Scene::builtins() {

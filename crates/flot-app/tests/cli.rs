@@ -560,6 +560,15 @@ fn bad_input_is_a_clear_error_not_a_panic() {
         ),
         (vec!["open", "dam-break", "--threads", "0"], "--threads"),
         (vec!["open", "dam-break", "--threads", "5000"], "--threads"),
+        (vec!["open", "dam-break", "--frame-cap", "0"], "--frame-cap"),
+        (
+            vec!["open", "dam-break", "--frame-cap", "1000"],
+            "--frame-cap",
+        ),
+        (
+            vec!["open", "dam-break", "--frame-cap", "-5"],
+            "--frame-cap",
+        ),
     ];
     for (args, needle) in &cases {
         let o = flot(args);

@@ -24,19 +24,32 @@ use app::{FlotApp, Settings};
 use flot::Scene;
 use state::AppState;
 
+/// How the window starts: `flot open`'s flags.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Launch {
+    /// Start paused.
+    pub paused: bool,
+    /// The frame cap to start with (frames per second, within
+    /// [`app::FRAME_CAP`]), replacing the stored one; `None` keeps it.
+    pub frame_cap: Option<u32>,
+}
+
 /// The app on `scene`, or, when `None`, on the default scene (the dam break)
-/// with the scene of the last session ready in the picker's path field;
-/// `paused` starts it paused. Settings come from eframe's storage (a file
+/// with the scene of the last session ready in the picker's path field,
+/// started as `launch` says. Settings come from eframe's storage (a file
 /// natively, the browser's local storage on the web).
 fn create_app(
     cc: &eframe::CreationContext<'_>,
     scene: Option<(Scene, String)>,
-    paused: bool,
+    launch: Launch,
 ) -> Result<FlotApp, flot::SceneError> {
-    let settings: Settings = cc
+    let mut settings: Settings = cc
         .storage
         .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
         .unwrap_or_default();
+    if launch.frame_cap.is_some() {
+        settings.frame_cap = launch.frame_cap;
+    }
     let last_scene = settings.last_scene.clone();
     let (mut state, reopen) = match scene {
         Some((scene, source)) => (AppState::new(scene, source)?, None),
@@ -46,7 +59,7 @@ fn create_app(
             Some(last_scene),
         ),
     };
-    state.paused = paused;
+    state.paused = launch.paused;
     // A page has no threads to spare: there the steps stay within the frame.
     #[cfg(not(target_arch = "wasm32"))]
     state.step_on_worker();
@@ -59,7 +72,7 @@ fn create_app(
 
 /// Opens the window on `scene` (see [`create_app`]).
 #[cfg(not(target_arch = "wasm32"))]
-pub fn run_app(scene: Option<(Scene, String)>, paused: bool) -> anyhow::Result<()> {
+pub fn run_app(scene: Option<(Scene, String)>, launch: Launch) -> anyhow::Result<()> {
     use anyhow::Context;
     use eframe::egui;
     let options = eframe::NativeOptions {
@@ -77,7 +90,7 @@ pub fn run_app(scene: Option<(Scene, String)>, paused: bool) -> anyhow::Result<(
     let result = eframe::run_native(
         "flot",
         options,
-        Box::new(|cc| match create_app(cc, scene, paused) {
+        Box::new(|cc| match create_app(cc, scene, launch) {
             Ok(app) => Ok(Box::new(app)),
             Err(e) => {
                 failure = Some(e.to_string());

@@ -1,7 +1,7 @@
 //! The toolbar and the side panel: scene picker, playback, display, mouse
 //! tool, every parameter of the scene generated from the core's schema, stats.
 
-use super::app::FlotApp;
+use super::app::{DEFAULT_FRAME_CAP, FRAME_CAP, FlotApp};
 use super::canvas::percent;
 use crate::render::grid::GridField;
 use crate::render::{ColorField, ColorRange};
@@ -320,6 +320,27 @@ impl FlotApp {
                 "Kinetic energy and density error on a logarithmic axis, so that a violent \
                  start does not flatten the rest of the run (values ≤ 0 are left out).",
             );
+        let mut capped = self.settings.frame_cap.is_some();
+        ui.horizontal(|ui| {
+            let toggled = ui
+                .checkbox(&mut capped, "frame cap")
+                .on_hover_text(
+                    "Draw at most this many frames per second. Without a GPU the window is \
+                     drawn on the CPU, which the solver then lacks: a lower cap lets a large \
+                     scene run faster.",
+                )
+                .changed();
+            if toggled {
+                self.settings.frame_cap = capped.then_some(DEFAULT_FRAME_CAP);
+            }
+            if let Some(cap) = &mut self.settings.frame_cap {
+                ui.add(
+                    egui::Slider::new(cap, FRAME_CAP)
+                        .logarithmic(true)
+                        .suffix(" FPS"),
+                );
+            }
+        });
     }
 
     fn parameter_section(&mut self, ui: &mut egui::Ui) {

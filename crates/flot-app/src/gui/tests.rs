@@ -155,11 +155,49 @@ fn settings_round_trip() {
     let s = Settings {
         color: crate::render::ColorField::DensityError,
         show_plots: false,
+        frame_cap: Some(24),
         ..Settings::default()
     };
     let text = serde_json::to_string(&s).expect("serialises");
     let back: Settings = serde_json::from_str(&text).expect("parses");
     assert_eq!(back, s);
+}
+
+#[test]
+fn frame_cap_delays_the_next_frame_by_what_is_left_of_its_interval() {
+    use super::app::repaint_delay;
+    use std::time::Duration;
+    let ms = Duration::from_millis;
+    assert_eq!(repaint_delay(None, ms(3)), None, "uncapped: at once");
+    assert_eq!(repaint_delay(Some(20), ms(10)), Some(ms(40)));
+    assert_eq!(
+        repaint_delay(Some(20), ms(60)),
+        Some(ms(0)),
+        "a late frame: at once"
+    );
+    // A stored cap out of range is clamped, not divided by.
+    assert_eq!(repaint_delay(Some(0), ms(0)), Some(ms(200)));
+    let fastest = repaint_delay(Some(100_000), ms(0)).expect("capped");
+    assert!(
+        (fastest.as_secs_f64() - 1.0 / 240.0).abs() < 1e-9,
+        "{fastest:?}"
+    );
+}
+
+#[test]
+fn frame_cap_checkbox_turns_the_cap_on_and_off() {
+    let mut h = panel_harness(small_dam());
+    h.step();
+    assert_eq!(h.state().settings.frame_cap, None, "uncapped by default");
+    h.get_by_label("frame cap").click();
+    h.step();
+    assert_eq!(
+        h.state().settings.frame_cap,
+        Some(super::app::DEFAULT_FRAME_CAP)
+    );
+    h.get_by_label("frame cap").click();
+    h.step();
+    assert_eq!(h.state().settings.frame_cap, None);
 }
 
 /// A resting fluid column without gravity; the cursor sits at its right edge.

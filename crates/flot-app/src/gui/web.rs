@@ -29,7 +29,7 @@ pub fn start() {
                     ..Default::default()
                 },
                 Box::new(|cc| {
-                    super::create_app(cc, None, false)
+                    super::create_app(cc, None, super::Launch::default())
                         .map(|app| Box::new(app) as Box<dyn eframe::App>)
                         .map_err(Into::into)
                 }),

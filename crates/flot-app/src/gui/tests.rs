@@ -200,6 +200,36 @@ fn frame_cap_checkbox_turns_the_cap_on_and_off() {
     assert_eq!(h.state().settings.frame_cap, None);
 }
 
+#[test]
+fn a_capped_window_asks_for_its_next_frame_later_not_at_once() {
+    let mut h = panel_harness(small_dam());
+    // Running, but frames that ask for no simulated time: they take far less
+    // than the capped interval, whose rest is then the delay.
+    h.state_mut().fixed_dt = Some(0.0);
+    let delay = |h: &Harness<'_, FlotApp>| {
+        h.output().viewport_output[&egui::ViewportId::ROOT].repaint_delay
+    };
+    for _ in 0..3 {
+        h.step();
+    }
+    assert_eq!(
+        delay(&h),
+        std::time::Duration::ZERO,
+        "uncapped: the next frame at once"
+    );
+    // 5 FPS: 200 ms, less what the frame took. (egui serves an immediate
+    // request twice, so the first capped frame still repaints at once.)
+    h.state_mut().settings.frame_cap = Some(5);
+    for _ in 0..3 {
+        h.step();
+    }
+    let d = delay(&h).as_secs_f64();
+    assert!(
+        (0.1..=0.2).contains(&d),
+        "capped at 5 FPS: the next frame after {d} s"
+    );
+}
+
 /// A resting fluid column without gravity; the cursor sits at its right edge.
 fn harness() -> Harness<'static, FlotApp> {
     let mut s = small_dam();

@@ -371,7 +371,8 @@ impl PairLists {
                         (g, g.normalize_or_zero(), total(bw), total(bf))
                     } else {
                         // No wall within reach: no sums, and no square root and
-                        // division for a direction (3.5% of the build's time).
+                        // division for a direction (on the 10k dam break, 85 of
+                        // 5 048 instructions per particle-step).
                         (Vec2::ZERO, Vec2::ZERO, 0.0, 0.0)
                     };
                     *ws = Sums {

@@ -7,6 +7,7 @@ use super::validation::Overlay;
 use flot::scene::{Block, Domain, SolverConfig};
 use flot::sim::PointForce;
 use flot::{Scene, SimError, Simulation, Vec2};
+use std::collections::VecDeque;
 use web_time::Instant;
 
 /// Longest wall-clock frame interval the simulation tries to catch up with (s);
@@ -242,8 +243,11 @@ pub struct AppState {
     /// The stepping thread, when stepping runs off the window's thread
     /// ([`AppState::step_on_worker`]); `None` steps within the frame.
     stepper: Option<Stepper>,
-    /// Commands applied to `sim` that the stepping thread has not seen yet.
+    /// Commands applied to `sim` that no job has taken yet.
     pending: Vec<Command>,
+    /// Commands that went out with each job not back yet (its number, oldest
+    /// first): a result of an earlier job has not seen them.
+    sent: VecDeque<(u64, Vec<Command>)>,
 }
 
 impl std::fmt::Debug for AppState {
@@ -281,6 +285,7 @@ impl AppState {
             window_steps: 0,
             stepper: None,
             pending: Vec::new(),
+            sent: VecDeque::new(),
         };
         s.overlay = Overlay::detect(&s.scene);
         s.record();
@@ -438,7 +443,7 @@ impl AppState {
     pub fn step_once(&mut self) {
         // The step is taken here, on the latest state; the stepping thread
         // then continues from it.
-        if let Some(done) = self.stepper.as_mut().and_then(Stepper::wait) {
+        while let Some(done) = self.stepper.as_mut().and_then(Stepper::wait) {
             self.accept(done);
         }
         if self.failure.is_some() {
@@ -460,6 +465,7 @@ impl AppState {
         if let Some(st) = &mut self.stepper {
             st.restart(&self.sim);
             self.pending.clear();
+            self.sent.clear();
         }
     }
 
@@ -470,6 +476,7 @@ impl AppState {
     pub fn step_on_worker(&mut self) {
         self.stepper = Some(Stepper::new(&self.sim));
         self.pending.clear();
+        self.sent.clear();
     }
 
     /// Whether a batch of steps is under way on the stepping thread.
@@ -585,10 +592,10 @@ impl AppState {
         self.finish_frame(result, report);
     }
 
-    /// [`AppState::advance_frame`] with the stepping thread: takes the batch
-    /// of steps that came back, if any, and sends the next one.
+    /// [`AppState::advance_frame`] with the stepping thread: takes the
+    /// batches of steps that came back, if any, and sends the next one.
     fn advance_on_worker(&mut self, frame_dt: f64) {
-        if let Some(done) = self.stepper.as_mut().and_then(Stepper::poll) {
+        while let Some(done) = self.stepper.as_mut().and_then(Stepper::poll) {
             self.accept(done);
         }
         let Some(st) = self.stepper.as_mut() else {
@@ -601,16 +608,21 @@ impl AppState {
         }
         if self.paused || self.failure.is_some() {
             st.pause();
-        } else if !st.busy() {
-            st.dispatch(std::mem::take(&mut self.pending), self.scene.run, frame_dt);
+        } else if st.ready() {
+            let commands = std::mem::take(&mut self.pending);
+            let seq = st.dispatch(commands.clone(), self.scene.run, frame_dt);
+            self.sent.push_back((seq, commands));
         }
     }
 
     /// Shows the state a batch of steps reached, with the commands it has
-    /// not seen applied again.
+    /// not seen applied again: those of later jobs, then those not sent.
     fn accept(&mut self, done: Done) {
+        while self.sent.front().is_some_and(|(seq, _)| *seq <= done.seq) {
+            self.sent.pop_front();
+        }
         self.sim = *done.sim;
-        for c in &self.pending {
+        for c in self.sent.iter().flat_map(|(_, c)| c).chain(&self.pending) {
             // Errors were shown when the command was first applied.
             let _ = c.apply(&mut self.sim);
         }
@@ -688,6 +700,7 @@ impl AppState {
                 st.restart(&self.sim);
             }
             self.pending.clear();
+            self.sent.clear();
         }
         self.generation += 1;
         self.failure = None;

@@ -758,15 +758,42 @@ fn worker_steps_off_the_frame_and_keeps_what_the_tools_changed() {
     }));
     let poured = st.particle_count();
     assert!(poured > before + 10, "{before} -> {poured}");
-    // The batch that was out did not have the pour; what it shows has.
+    // The batches that were out did not have the pour (the one sent next
+    // has); what each of them shows has it, once.
     let g = st.generation;
-    frames_until(&mut st, "the batch that was out", |s| s.generation > g);
-    assert_eq!(st.particle_count(), poured, "shown on the batch's state");
+    frames_until(&mut st, "the batch that was out", |s| {
+        assert_eq!(s.particle_count(), poured, "every frame shows the pour");
+        s.generation > g
+    });
     let t = st.sim.time();
-    frames_until(&mut st, "later batches", |s| s.sim.time() > t + 0.02);
-    assert_eq!(st.particle_count(), poured, "the poured fluid stays");
+    frames_until(&mut st, "later batches", |s| {
+        assert_eq!(s.particle_count(), poured, "the poured fluid stays");
+        s.sim.time() > t + 0.02
+    });
     // The history follows the batches in time order.
     assert!(st.history.windows(2).all(|w| w[0].time < w[1].time));
+}
+
+#[test]
+fn the_worker_has_its_next_job_queued_and_answers_in_order() {
+    use super::stepper::Stepper;
+    let sim = flot::Simulation::new(small_dam()).expect("valid");
+    let mut st = Stepper::new(&sim);
+    let run = sim.scene().run;
+    // Two jobs go out before either comes back, so the worker never waits
+    // for the window's next frame; a third waits for a result.
+    let first = st.dispatch(Vec::new(), run, 0.01);
+    assert!(st.ready());
+    std::thread::sleep(std::time::Duration::from_millis(10));
+    let second = st.dispatch(Vec::new(), run, 0.01);
+    assert!(second > first);
+    assert!(!st.ready(), "two jobs out at most");
+    let a = st.wait().expect("the first job's result");
+    assert!(st.ready());
+    let b = st.wait().expect("the second job's result");
+    assert_eq!((a.seq, b.seq), (first, second));
+    assert!(b.sim.time() > a.sim.time() && a.sim.time() > 0.0);
+    assert!(st.wait().is_none(), "nothing out");
 }
 
 #[test]

@@ -65,7 +65,7 @@ impl FlotApp {
             ui.toggle_value(&mut self.settings.show_panel, "Panel");
             ui.toggle_value(&mut self.settings.show_plots, "Plots");
             ui.separator();
-            let d = self.state.sim.diagnostics();
+            let d = self.state.diagnostics();
             let size = match self.state.sim.grid() {
                 Some(g) => format!("{} × {} cells", g.nx, g.ny),
                 None => format!("{} particles", d.particles),
@@ -617,7 +617,7 @@ impl FlotApp {
         egui::CollapsingHeader::new("Stats")
             .default_open(true)
             .show(ui, |ui| {
-                let d = self.state.sim.diagnostics();
+                let d = self.state.diagnostics();
                 let r = &self.state.report;
                 egui::Grid::new("stats").num_columns(2).show(ui, |ui| {
                     let mut row = |k: &str, v: String| {

@@ -4,6 +4,7 @@
 
 use super::stepper::{Done, Stepper};
 use super::validation::Overlay;
+use flot::diagnostics::Diagnostics;
 use flot::scene::{Block, Domain, SolverConfig};
 use flot::sim::PointForce;
 use flot::{Scene, SimError, Simulation, Vec2};
@@ -248,6 +249,9 @@ pub struct AppState {
     /// Commands that went out with each job not back yet (its number, oldest
     /// first): a result of an earlier job has not seen them.
     sent: VecDeque<(u64, Vec<Command>)>,
+    /// `sim`'s diagnostics, taken once per state shown ([`AppState::diagnostics`]);
+    /// `None` after a change.
+    diagnostics: Option<Diagnostics>,
 }
 
 impl std::fmt::Debug for AppState {
@@ -286,6 +290,7 @@ impl AppState {
             stepper: None,
             pending: Vec::new(),
             sent: VecDeque::new(),
+            diagnostics: None,
         };
         s.overlay = Overlay::detect(&s.scene);
         s.record();
@@ -332,6 +337,7 @@ impl AppState {
         }
         // As `Scene::set_path` does: a value derived automatically follows the edit.
         next.refresh_automatic(&self.scene);
+        self.diagnostics = None;
         match self.sim.set_scene(next) {
             Ok(restarted) => {
                 self.scene = self.sim.scene().clone();
@@ -351,6 +357,16 @@ impl AppState {
                 Err(msg)
             }
         }
+    }
+
+    /// The diagnostics of the simulation shown. They are a serial pass over
+    /// the particles (14% of the window thread at 100k when the toolbar, the
+    /// stats panel and the history each took them), so they are taken once per
+    /// state: every change this type makes to `sim` drops them.
+    pub fn diagnostics(&mut self) -> Diagnostics {
+        self.diagnostics
+            .get_or_insert_with(|| self.sim.diagnostics())
+            .clone()
     }
 
     /// Number of fluid particles now.
@@ -488,6 +504,9 @@ impl AppState {
     /// Applies `cmd` to the simulation shown now and queues it for the
     /// stepping thread, if there is one.
     fn apply(&mut self, cmd: Command) -> Result<usize, String> {
+        if !matches!(cmd, Command::Forces(_)) {
+            self.diagnostics = None;
+        }
         let result = cmd.apply(&mut self.sim);
         if result.is_ok() {
             self.queue(cmd);
@@ -634,7 +653,10 @@ impl AppState {
         !self.paused && self.failure.is_none() && self.speed_ratio < 0.95
     }
 
+    /// Takes in the state that a batch of steps reached (`sim` has stepped,
+    /// or was replaced by the worker's copy).
     fn finish_frame(&mut self, result: Result<(), SimError>, mut report: FrameReport) {
+        self.diagnostics = None;
         if report.steps == 0 {
             report.phases = self.report.phases.clone();
         }
@@ -667,7 +689,7 @@ impl AppState {
     }
 
     fn record(&mut self) {
-        let d = self.sim.diagnostics();
+        let d = self.diagnostics();
         if self.history.last().is_some_and(|s| s.time >= d.time) {
             return;
         }
@@ -693,6 +715,7 @@ impl AppState {
     }
 
     fn after_restart(&mut self) {
+        self.diagnostics = None;
         if let Some(st) = &mut self.stepper {
             if st.stopped() {
                 *st = Stepper::new(&self.sim);

@@ -7,6 +7,7 @@ use super::state::AppState;
 use eframe::egui::{self, Event, Modifiers, PointerButton, Pos2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
+use flot::diagnostics::Diagnostics;
 use flot::scene::SolverConfig;
 use flot::{Scene, Vec2};
 
@@ -772,6 +773,46 @@ fn worker_steps_off_the_frame_and_keeps_what_the_tools_changed() {
     });
     // The history follows the batches in time order.
     assert!(st.history.windows(2).all(|w| w[0].time < w[1].time));
+}
+
+#[test]
+fn the_diagnostics_shown_follow_every_change() {
+    use super::state::{Interaction, ToolKind};
+    // Taken once per state: each change must drop them, or the toolbar and
+    // the stats show the state before it.
+    fn shown(st: &mut AppState, before: &Diagnostics, what: &str) -> Diagnostics {
+        let d = st.diagnostics();
+        assert_eq!(d, st.sim.diagnostics(), "{what}: stale");
+        assert_ne!(&d, before, "{what} changed nothing");
+        assert_eq!(st.diagnostics(), d, "{what}: taken again, the same");
+        d
+    }
+    let mut st = AppState::new(small_dam(), "dam-break").expect("valid");
+    st.paused = true;
+    let d = st.diagnostics();
+    let tool = |kind, x| {
+        Some(Interaction {
+            kind,
+            position: Vec2::new(x, 0.5),
+            radius: 0.3,
+            strength: 1.0,
+            velocity: Vec2::ZERO,
+        })
+    };
+    st.step_once();
+    let d = shown(&mut st, &d, "a step");
+    st.interact(tool(ToolKind::Pour, 3.5));
+    let d = shown(&mut st, &d, "a pour");
+    st.interact(tool(ToolKind::Erase, 0.5));
+    let d = shown(&mut st, &d, "an erase");
+    st.edit(|s| s.set_path("gravity", "[0.0, -5.0]").expect("valid"))
+        .expect("accepted");
+    let d = shown(&mut st, &d, "a gravity edit");
+    st.paused = false;
+    st.advance_frame(1.0 / 60.0, super::app::STEP_BUDGET);
+    let d = shown(&mut st, &d, "a frame's steps");
+    st.reset();
+    shown(&mut st, &d, "a reset");
 }
 
 #[test]

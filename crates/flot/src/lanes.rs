@@ -365,6 +365,14 @@ pub fn for_each_band_over<T: Send, E: Send, const N: usize>(
         mine.into_par_iter()
             .zip(views)
             .zip(states)
+            // One task per band: bands hold unequal work (the rows near the
+            // free surface are sparse), and rayon's default leaves of several
+            // bands left a thread waiting on the other's last leaf. Two
+            // threads, the band phases over the others' time (a measure the
+            // VM's speed swings cancel out of), medians of 10 alternated
+            // runs: WCSPH 100k 9.11 → 8.79, DFSPH 10k 18.33 → 17.76; one
+            // thread unchanged (9.19 / 9.13); the results bit-identical.
+            .with_max_len(1)
             .for_each(|(((b, band), view), state)| f(b, band, view, state));
     }
 }

@@ -127,8 +127,9 @@ impl Stepper {
     /// the time scale × the wall time since the last job asks for (`first`
     /// seconds for the first job after a start or a pause, at most
     /// `MAX_FRAME_DT`), in at most `run.substeps` steps and `WORKER_BUDGET`
-    /// or that wall time, whichever is longer, of stepping. Returns the job's number, which its [`Done`]
-    /// carries: increasing, so a result says which commands it has seen.
+    /// or that wall time, whichever is longer, of stepping. Returns the job's
+    /// number, which its [`Done`] carries: increasing, so a result says which
+    /// commands it has seen.
     pub fn dispatch(&mut self, commands: Vec<Command>, run: RunParams, first: f64) -> u64 {
         let now = Instant::now();
         let wall = self

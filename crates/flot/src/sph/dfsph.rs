@@ -156,9 +156,7 @@ impl SphSolver {
     pub(super) fn try_step_dfsph(&mut self, dt_limit: f64) -> Result<(), SimError> {
         self.counters.begin_step();
         let h = self.params.support_radius();
-        if !self.dfsph_ready {
-            with_kernel!(self.params.kernel, h, |k| self.neighbourhood(&k));
-        }
+        self.ensure_lists();
         let (dt, advance) = self.choose_dt(dt_limit);
         self.dt = dt;
         // A step much shorter than the free one (down to a rounding sliver, to
@@ -352,8 +350,28 @@ impl SphSolver {
     /// Sorts by cell at the current positions, then the neighbour lists with
     /// their kernel values, density and the factor α (Bender & Koschier 2017,
     /// eq. 11) in one pass ([`super::pairs::PairLists::build`]).
+    /// The neighbour lists, density and α of the current positions, made if
+    /// they are not.
+    fn ensure_lists(&mut self) {
+        let h = self.params.support_radius();
+        if !self.dfsph_ready {
+            with_kernel!(self.params.kernel, h, |k| self.neighbourhood(&k));
+        } else if !self.lists.built {
+            // A clone: the order and what the last step took ahead for this
+            // one hold, the lists only are to be made again.
+            with_kernel!(self.params.kernel, h, |k| self.build_lists(&k));
+        }
+    }
+
     pub(super) fn neighbourhood<K: Kernel>(&mut self, k: &K) {
         self.sort_by_cell(4);
+        self.build_lists(k);
+        self.dfsph_ready = true;
+    }
+
+    /// The neighbour lists of the sorted particles, with the density and α
+    /// they give (see [`super::pairs::PairLists::build`]).
+    fn build_lists<K: Kernel>(&mut self, k: &K) {
         let n = self.x.len();
         let s = &mut *self;
         s.counters.time(5, || {
@@ -368,7 +386,6 @@ impl SphSolver {
             s.fluid_pairs = s.lists.fluid_pairs / 2;
             s.pairs = s.lists.fluid_pairs + n as u64 + s.lists.wall_pairs;
         });
-        self.dfsph_ready = true;
     }
 
     /// Gravity and the interaction forces, then the non-pressure
@@ -835,6 +852,7 @@ mod tests {
     /// The start of a step, up to the density solve: the velocities and
     /// non-pressure accelerations it leaves.
     fn start_of_step(s: &mut SphSolver, dt: f32) -> (Vec<Vec2>, Vec<Vec2>) {
+        s.ensure_lists();
         s.hydrostatic_guess();
         s.external_forces(dt);
         s.non_pressure(dt);

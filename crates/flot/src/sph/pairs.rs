@@ -154,8 +154,10 @@ pub(super) struct Sums {
 }
 
 /// Neighbour lists of all particles, in blocks; see the module documentation.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Default)]
 pub(super) struct PairLists {
+    /// Whether the lists were built (false in a clone, see `Clone`).
+    pub built: bool,
     blocks: Vec<Block>,
     /// Per-particle sums of each particle.
     pub sums: Vec<Sums>,
@@ -168,6 +170,16 @@ pub(super) struct PairLists {
     pub uniform_mass: bool,
     /// Per-block partial sums and maxima of a sweep (reused: no allocation per sweep).
     partial: Vec<(f64, f64)>,
+}
+
+/// A clone holds no lists (`built == false`): they are a function of the
+/// sorted positions, which the clone rebuilds alike before its next step
+/// (`SphSolver::try_step_dfsph`), so it continues bit for bit. Copying them was most of a 100k DFSPH simulation's clone, which the
+/// app takes after every batch of steps: 35 MiB and 21 ms (2026-12-25).
+impl Clone for PairLists {
+    fn clone(&self) -> Self {
+        PairLists::default()
+    }
 }
 
 impl PairLists {
@@ -398,6 +410,7 @@ impl PairLists {
         self.fluid_pairs = self.blocks.iter().map(|b| b.fluid_pairs).sum();
         self.wall_pairs = self.blocks.iter().map(|b| b.wall_pairs).sum();
         self.uniform_mass = uniform;
+        self.built = true;
         lanes.inv_rho = inv_rho;
     }
 

@@ -347,9 +347,6 @@ impl SphSolver {
         true
     }
 
-    /// Sorts by cell at the current positions, then the neighbour lists with
-    /// their kernel values, density and the factor α (Bender & Koschier 2017,
-    /// eq. 11) in one pass ([`super::pairs::PairLists::build`]).
     /// The neighbour lists, density and α of the current positions, made if
     /// they are not.
     fn ensure_lists(&mut self) {
@@ -363,6 +360,9 @@ impl SphSolver {
         }
     }
 
+    /// Sorts by cell at the current positions, then the neighbour lists with
+    /// their kernel values, density and the factor α (Bender & Koschier 2017,
+    /// eq. 11) in one pass ([`super::pairs::PairLists::build`]).
     pub(super) fn neighbourhood<K: Kernel>(&mut self, k: &K) {
         self.sort_by_cell(4);
         self.build_lists(k);

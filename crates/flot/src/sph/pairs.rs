@@ -174,8 +174,9 @@ pub(super) struct PairLists {
 
 /// A clone holds no lists (`built == false`): they are a function of the
 /// sorted positions, which the clone rebuilds alike before its next step
-/// (`SphSolver::try_step_dfsph`), so it continues bit for bit. Copying them was most of a 100k DFSPH simulation's clone, which the
-/// app takes after every batch of steps: 35 MiB and 21 ms (2026-12-25).
+/// (`SphSolver::try_step_dfsph`), so it continues bit for bit. Copying them
+/// was most of a 100k DFSPH simulation's clone, which the app takes after
+/// every batch of steps: 35 MiB and 21 ms, now 17 MiB and 9–10 ms (2026-12-25).
 impl Clone for PairLists {
     fn clone(&self) -> Self {
         PairLists::default()
